@@ -1,0 +1,453 @@
+"""Scenario configuration: frozen dataclasses loaded in layers (defaults -> TOML -> ``--set``).
+
+Every key is checked by its dotted path: unknown keys (with the nearest valid name), wrong types
+and non-physical values raise :class:`~robot_safety.errors.ConfigError` before anything runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from robot_safety.errors import ConfigError
+
+FILTER_NAMES: tuple[str, ...] = ("none", "cbf", "acbf", "racbf", "gpcbf", "gpracbf")
+
+
+def _f(default: Any, *, doc: str = "", gt: float | None = None, ge: float | None = None,
+       le: float | None = None, lt: float | None = None, choices: tuple[Any, ...] | None = None,
+       length: int | None = None) -> Any:
+    """A dataclass field carrying its validation rule (checked by :func:`_validate`)."""
+    meta = {"doc": doc, "gt": gt, "ge": ge, "le": le, "lt": lt, "choices": choices,
+            "length": length}
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulation timing."""
+
+    dt: float = _f(0.001, doc="control period [s]", gt=0.0, le=0.05)
+    duration: float = _f(10.0, doc="episode horizon [s]", gt=0.0, le=600.0)
+
+
+@dataclass(frozen=True)
+class ContactTrueConfig:
+    """The TRUE contact law of the simulated surface."""
+
+    law: str = _f("kelvin_voigt", choices=("kelvin_voigt", "hunt_crossley"))
+    k: float = _f(1000.0, doc="stiffness [N/m] (Hunt-Crossley: [N/m^n])", gt=0.0)
+    b: float = _f(10.0, doc="damping [N s/m]", ge=0.0)
+    n: float = _f(1.0, doc="Hunt-Crossley exponent [-]", gt=0.0, le=3.0)
+
+
+@dataclass(frozen=True)
+class ContactModelConfig:
+    """The Kelvin-Voigt model every controller believes (eq. 42): theta_hat(0) = [k, b]."""
+
+    k: float = _f(1080.0, doc="model stiffness [N/m]", gt=0.0)
+    b: float = _f(20.0, doc="model damping [N s/m]", gt=0.0)
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    """True contact law and the controllers' model of it."""
+
+    true: ContactTrueConfig = field(default_factory=ContactTrueConfig)
+    model: ContactModelConfig = field(default_factory=ContactModelConfig)
+
+
+@dataclass(frozen=True)
+class PointMassConfig:
+    """The paper's 1-D plant (eq. 44): ``m xddot = u + f_c``."""
+
+    mass: float = _f(1.0, doc="axis mass m [kg]", gt=0.0)
+    x0: float = _f(0.0, doc="initial penetration [m]", ge=-0.1, le=0.1)
+    xdot0: float = _f(0.0, doc="initial penetration rate [m/s]")
+    force_noise_std: float = _f(0.02, doc="force sensor noise [N]", ge=0.0)
+    position_noise_std: float = _f(0.0, doc="penetration sensor noise [m]", ge=0.0)
+    velocity_noise_std: float = _f(0.0, doc="penetration-rate sensor noise [m/s]", ge=0.0)
+    substeps: int = _f(10, doc="integration substeps per control period", ge=1, le=1000)
+
+
+@dataclass(frozen=True)
+class ProfileConfig:
+    """Desired force ``f_d(t)``: piecewise-linear through (times, forces), plus a sinusoid."""
+
+    times: list[float] = _f([0.0, 1.0, 3.0, 5.0, 6.0, 10.0], doc="knot times [s]")
+    forces: list[float] = _f([-1.0, -12.0, -12.0, -5.0, -5.0, -5.0], doc="knot forces [N]")
+    sine_amplitude: float = _f(0.0, doc="sinusoid amplitude added after sine_start [N]", ge=0.0)
+    sine_frequency: float = _f(0.5, doc="sinusoid frequency [Hz]", ge=0.0)
+    sine_start: float = _f(6.0, doc="sinusoid start time [s]", ge=0.0)
+
+
+@dataclass(frozen=True)
+class NominalConfig:
+    """Nominal force controller: ``u = -f_d + kp (f_meas - f_d) + ki int(f_meas - f_d) - kd xdot``."""
+
+    kp: float = _f(2.0, doc="proportional gain [-]", ge=0.0)
+    ki: float = _f(10.0, doc="integral gain [1/s]", ge=0.0)
+    kd: float = _f(40.0, doc="rate damping [N s/m]", ge=0.0)
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Settings shared by every safety filter."""
+
+    barrier: str = _f("model", choices=("model", "measured"),
+                      doc="h on the model force (paper) or on the measured force")
+    alpha: float = _f(20.0, doc="linear class-K gain alpha(h) = alpha h [1/s]", gt=0.0)
+    acbf_alpha: float = _f(0.0, doc="aCBF class-K gain; 0 is Taylor & Ames' condition [1/s]",
+                           ge=0.0)
+    u_min: float = _f(-50.0, doc="input lower bound [N]")
+    u_max: float = _f(50.0, doc="input upper bound [N]")
+    solver: str = _f("auto", choices=("auto", "exact", "proxsuite", "clarabel", "cvxpy"))
+
+
+@dataclass(frozen=True)
+class AdaptationConfig:
+    """Parameter adaptation (eq. 26) and the RaCBF tightening (eq. 9, 27)."""
+
+    gamma: list[float] = _f([2.0e4, 2.0e4], doc="diagonal of Gamma", length=2)
+    theta_min: list[float] = _f([900.0, 5.0], doc="lower corner of the parameter box Theta",
+                                length=2)
+    theta_max: list[float] = _f([1200.0, 30.0], doc="upper corner of the parameter box Theta",
+                                length=2)
+    h_r0: float = _f(2.0, doc="h_r level of condition (27) [N]", gt=0.0)
+    smid: bool = _f(False, doc="set-membership identification shrinking vartheta")
+
+
+@dataclass(frozen=True)
+class GPConfig:
+    """GP on the barrier residual with the ADP compound kernel (Def. 3.1)."""
+
+    length_scales: list[float] = _f([0.004, 0.05], doc="SE length scales on [x, xdot]",
+                                    length=2)
+    amplitude: list[float] = _f([20.0, 0.5], doc="SE std-devs of k_1 (bias) and k_2 (u)",
+                                length=2)
+    fit_amplitude: bool = _f(True, doc="fit the amplitudes by marginal likelihood per episode")
+    noise_std: float = _f(1.0, doc="observation noise sigma_n of the residual [N/s]", gt=0.0)
+    beta_mode: str = _f("constant", choices=("constant", "theorem"))
+    beta: float = _f(2.0, doc="constant beta", gt=0.0)
+    rkhs_bound: float = _f(1.0, doc="B of Theorem 3.2", gt=0.0)
+    delta: float = _f(0.05, doc="failure probability of Theorem 3.2", gt=0.0, lt=1.0)
+    max_points: int = _f(300, doc="maximum number of GP data points", ge=1, le=5000)
+    data: str = _f("measured", choices=("measured", "oracle"),
+                   doc="residual from measured signals or the paper's oracle Delta + eps")
+    savgol_window: int = _f(41, doc="Savitzky-Golay window [steps] for measured rates", ge=5)
+
+
+@dataclass(frozen=True)
+class LearningConfig:
+    """Episodic safe learning (Remark 4.1)."""
+
+    max_episodes: int = _f(12, doc="episode cap", ge=1, le=200)
+    points_per_episode: int = _f(40, doc="data points added after each episode", ge=1)
+    stop_margin: float = _f(0.0, doc="stop an episode when the measured barrier falls below [N]")
+
+
+@dataclass(frozen=True)
+class PlaneConfig:
+    """Contact plane for the arm."""
+
+    point: list[float] = _f([0.0, 0.0, 0.0], doc="offset of the plane point from the start "
+                            "TCP projection [m]", length=3)
+    normal: list[float] = _f([0.0, 0.0, 1.0], doc="outward unit normal (normalised)", length=3)
+    gap: float = _f(0.002, doc="initial TCP distance above the plane [m]", ge=0.0, le=0.2)
+
+
+@dataclass(frozen=True)
+class ModelErrorConfig:
+    """Model error w_r of the inner loop (all zero-able)."""
+
+    mass_scale: float = _f(0.05, doc="relative link-mass error (std, per link)", ge=0.0, lt=0.9)
+    inertia_scale: float = _f(0.05, doc="relative inertia error (std)", ge=0.0, lt=0.9)
+    com_offset: float = _f(0.005, doc="COM offset error (std) [m]", ge=0.0, le=0.1)
+    viscous_friction: float = _f(0.2, doc="unmodelled joint viscous friction [N m s/rad]",
+                                 ge=0.0)
+    coulomb_friction: float = _f(0.1, doc="unmodelled joint Coulomb friction [N m]", ge=0.0)
+    q_noise_std: float = _f(1e-5, doc="joint position noise [rad]", ge=0.0)
+    v_noise_std: float = _f(1e-4, doc="joint velocity noise [rad/s]", ge=0.0)
+    force_noise_std: float = _f(0.02, doc="force sensor noise [N]", ge=0.0)
+
+
+@dataclass(frozen=True)
+class PandaConfig:
+    """The 7-DoF Panda plant (DESIGN §4)."""
+
+    frame: str = _f("panda_hand_tcp", doc="contact frame name")
+    q0: list[float] = _f([0.0, 0.2, 0.0, -2.2, 0.0, 2.4, 0.785], doc="start posture [rad]",
+                         length=7)
+    axis_mass: float = _f(2.0, doc="outer-loop axis mass m_d [kg]", gt=0.0)
+    kp_pose: float = _f(400.0, doc="task PD stiffness of the 5 held axes [1/s^2]", ge=0.0)
+    kd_pose: float = _f(40.0, doc="task PD damping of the 5 held axes [1/s]", ge=0.0)
+    kp_posture: float = _f(25.0, doc="null-space posture stiffness [1/s^2]", ge=0.0)
+    kd_posture: float = _f(10.0, doc="null-space posture damping [1/s]", ge=0.0)
+    substeps: int = _f(1, doc="plant substeps per control period", ge=1, le=100)
+    model_error_seed: int = _f(7, doc="seed of the perturbed controller model")
+    plane: PlaneConfig = field(default_factory=PlaneConfig)
+    model_error: ModelErrorConfig = field(default_factory=ModelErrorConfig)
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Meshcat replay export."""
+
+    fps: float = _f(50.0, doc="playback frame rate [1/s]", gt=0.0, le=1000.0)
+    enabled: bool = _f(True, doc="write replay.html on the arm")
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """A whole scenario."""
+
+    scenario: str = _f("unnamed")
+    plant: str = _f("point_mass", choices=("point_mass", "panda"))
+    seed: int = _f(0)
+    f_limit: float = _f(-8.0, doc="force limit [N]; safe means f_c >= f_limit", lt=0.0)
+    filters: list[str] = _f(list(FILTER_NAMES), doc="filters run by compare")
+    sim: SimConfig = field(default_factory=SimConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    point_mass: PointMassConfig = field(default_factory=PointMassConfig)
+    panda: PandaConfig = field(default_factory=PandaConfig)
+    profile: ProfileConfig = field(default_factory=ProfileConfig)
+    nominal: NominalConfig = field(default_factory=NominalConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    adaptation: AdaptationConfig = field(default_factory=AdaptationConfig)
+    gp: GPConfig = field(default_factory=GPConfig)
+    learning: LearningConfig = field(default_factory=LearningConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def bundled_configs() -> dict[str, Path]:
+    """Names and paths of the configs shipped with the package."""
+    root = resources.files("robot_safety") / "configs"
+    out: dict[str, Path] = {}
+    for entry in root.iterdir():
+        if entry.name.endswith(".toml"):
+            out[entry.name[: -len(".toml")]] = Path(str(entry))
+    return dict(sorted(out.items()))
+
+
+def resolve_config_path(name_or_path: str) -> Path:
+    """A bundled config name or a TOML path -> an existing file path."""
+    bundled = bundled_configs()
+    if name_or_path in bundled:
+        return bundled[name_or_path]
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    if path.suffix == ".toml" or "/" in name_or_path:
+        raise ConfigError(f"config file '{name_or_path}' does not exist")
+    hint = difflib.get_close_matches(name_or_path, list(bundled), n=1)
+    extra = f" — did you mean '{hint[0]}'?" if hint else ""
+    raise ConfigError(
+        f"unknown config '{name_or_path}'{extra} (bundled: {', '.join(bundled)}; "
+        "or give a path to a .toml file)"
+    )
+
+
+def load_config(name_or_path: str, overrides: list[str] | None = None) -> ScenarioConfig:
+    """Load a scenario: defaults, then the TOML file, then ``KEY=VALUE`` overrides.
+
+    Args:
+        name_or_path: a bundled config name (see :func:`bundled_configs`) or a TOML path.
+        overrides: ``--set`` items such as ``"contact.true.n=1.5"`` (value parsed as TOML).
+
+    Raises:
+        ConfigError: on a missing file, a TOML syntax error, an unknown key, a wrong type or a
+            non-physical value; the message names the key path.
+    """
+    path = resolve_config_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config '{path}': {exc.strerror}") from None
+    for item in overrides or []:
+        key, value = _parse_override(item)
+        _set_dotted(data, key, value)
+    if "scenario" not in data:
+        data["scenario"] = path.stem
+    return build_config(data)
+
+
+def build_config(data: dict[str, Any]) -> ScenarioConfig:
+    """Build and validate a :class:`ScenarioConfig` from a nested dict."""
+    cfg = _build(ScenarioConfig, data, "")
+    _cross_check(cfg)
+    return cfg
+
+
+def _parse_override(item: str) -> tuple[str, Any]:
+    if "=" not in item:
+        raise ConfigError(f"--set '{item}': expected KEY=VALUE, e.g. contact.true.n=1.5")
+    key, raw = item.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f"--set '{item}': empty key")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()  # bare words are strings: --set filter.barrier=measured
+    return key, value
+
+
+def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"--set {key}: '{part}' is a value, not a table")
+        node = child
+    node[parts[-1]] = value
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _build(cls: type, data: Any, prefix: str) -> Any:
+    where = prefix.rstrip(".") or "<top level>"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a table, got {type(data).__name__} {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in fields:
+            hint = difflib.get_close_matches(key, list(fields), n=1)
+            extra = f" — did you mean '{prefix}{hint[0]}'?" if hint else ""
+            raise ConfigError(
+                f"unknown key '{prefix}{key}'{extra} (allowed here: {', '.join(fields)})"
+            )
+    kwargs: dict[str, Any] = {}
+    for name, fld in fields.items():
+        if name not in data:
+            continue
+        tp = hints[name]
+        path = f"{prefix}{name}"
+        if dataclasses.is_dataclass(tp):
+            kwargs[name] = _build(tp, data[name], path + ".")
+        else:
+            kwargs[name] = _coerce(data[name], tp, path)
+    obj = cls(**kwargs)
+    for name, fld in fields.items():
+        if not dataclasses.is_dataclass(hints[name]):
+            _validate(getattr(obj, name), fld.metadata, f"{prefix}{name}")
+    return obj
+
+
+def _coerce(value: Any, tp: Any, path: str) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (list, typing.List):  # noqa: UP006
+        (item_tp,) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ConfigError(f"{path}: expected a list of {_type_name(item_tp)}, got {value!r}")
+        return [_coerce(v, item_tp, f"{path}[{i}]") for i, v in enumerate(value)]
+    if origin in (typing.Union, types.UnionType):
+        raise ConfigError(f"{path}: unsupported type {tp}")  # not used by the schema
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{path}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{path}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{path}: expected a finite number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"{path}: unsupported type {tp}")
+
+
+def _validate(value: Any, meta: Any, path: str) -> None:
+    if not meta:
+        return
+    choices = meta.get("choices")
+    if choices is not None and value not in choices:
+        hint = difflib.get_close_matches(str(value), [str(c) for c in choices], n=1)
+        extra = f" — did you mean '{hint[0]}'?" if hint else ""
+        raise ConfigError(f"{path}: '{value}' is not allowed{extra} (allowed: "
+                          f"{', '.join(map(str, choices))})")
+    length = meta.get("length")
+    if length is not None and len(value) != length:
+        raise ConfigError(f"{path}: expected {length} values, got {len(value)}: {value!r}")
+    items = value if isinstance(value, list) else [value]
+    for v in items:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue
+        for op, bound, text in (("gt", meta.get("gt"), ">"), ("ge", meta.get("ge"), ">="),
+                                ("lt", meta.get("lt"), "<"), ("le", meta.get("le"), "<=")):
+            if bound is None:
+                continue
+            ok = {"gt": v > bound, "ge": v >= bound, "lt": v < bound, "le": v <= bound}[op]
+            if not ok:
+                doc = meta.get("doc")
+                what = f" ({doc})" if doc else ""
+                raise ConfigError(f"{path}{what}: got {v!r}, must be {text} {bound}")
+
+
+def _cross_check(cfg: ScenarioConfig) -> None:
+    """Checks that involve several keys."""
+    for name in cfg.filters:
+        if name not in FILTER_NAMES:
+            hint = difflib.get_close_matches(name, FILTER_NAMES, n=1)
+            extra = f" — did you mean '{hint[0]}'?" if hint else ""
+            raise ConfigError(f"filters: unknown filter '{name}'{extra} "
+                              f"(allowed: {', '.join(FILTER_NAMES)})")
+    p = cfg.profile
+    if len(p.times) != len(p.forces) or len(p.times) < 1:
+        raise ConfigError(f"profile.times and profile.forces must have the same non-zero length "
+                          f"(got {len(p.times)} and {len(p.forces)})")
+    if any(b < a for a, b in zip(p.times, p.times[1:], strict=False)):
+        raise ConfigError(f"profile.times must be non-decreasing, got {p.times}")
+    if any(f > 0.0 for f in p.forces):
+        raise ConfigError(f"profile.forces: a pressing force is negative (DESIGN sign "
+                          f"convention), got {p.forces}")
+    if cfg.filter.u_min >= cfg.filter.u_max:
+        raise ConfigError(f"filter.u_min ({cfg.filter.u_min}) must be < filter.u_max "
+                          f"({cfg.filter.u_max})")
+    a = cfg.adaptation
+    for i, (lo, hi) in enumerate(zip(a.theta_min, a.theta_max, strict=True)):
+        if lo > hi:
+            raise ConfigError(f"adaptation.theta_min[{i}] ({lo}) > adaptation.theta_max[{i}] "
+                              f"({hi})")
+    theta0 = (cfg.contact.model.k, cfg.contact.model.b)
+    for i, (lo, hi) in enumerate(zip(a.theta_min, a.theta_max, strict=True)):
+        if not lo <= theta0[i] <= hi:
+            key = ("contact.model.k", "contact.model.b")[i]
+            raise ConfigError(f"{key} = {theta0[i]} lies outside the parameter box "
+                              f"adaptation.theta_min/max [{lo}, {hi}]")
+    if any(g <= 0.0 for g in a.gamma):
+        raise ConfigError(f"adaptation.gamma must be positive, got {a.gamma}")
+    if cfg.gp.savgol_window % 2 == 0:
+        raise ConfigError(f"gp.savgol_window must be odd, got {cfg.gp.savgol_window}")
+    if cfg.contact.true.law == "kelvin_voigt" and cfg.contact.true.n != 1.0:
+        raise ConfigError("contact.true.n is a Hunt-Crossley exponent; with law = "
+                          "'kelvin_voigt' it must be 1.0 (or set contact.true.law = "
+                          "'hunt_crossley')")
+    norm = math.sqrt(sum(c * c for c in cfg.panda.plane.normal))
+    if norm < 1e-9:
+        raise ConfigError(f"panda.plane.normal has zero length: {cfg.panda.plane.normal}")

@@ -1,0 +1,30 @@
+"""Exception hierarchy of robot_safety: one base, specific subclasses of the matching builtins."""
+
+from __future__ import annotations
+
+
+class RobotSafetyError(Exception):
+    """Base class of every error raised by robot_safety."""
+
+
+class ConfigError(RobotSafetyError, ValueError):
+    """A configuration value is missing, unknown, of the wrong type or non-physical.
+
+    The message names the key path, what was given and what is allowed.
+    """
+
+
+class InputError(RobotSafetyError, ValueError):
+    """A user-supplied file or argument (not a config key) is unusable."""
+
+
+class ScenarioError(RobotSafetyError, ValueError):
+    """A scenario is physically inconsistent (e.g. the start posture is inside the surface)."""
+
+
+class SolverUnavailableError(RobotSafetyError, ImportError):
+    """A solver backend was requested but its package is not installed."""
+
+
+class GammaConditionError(ConfigError):
+    """The RaCBF adaptation gain violates condition (27): lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)."""

@@ -106,7 +106,7 @@ class FilterConfig:
 
     barrier: str = _f("model", choices=("model", "measured"),
                       doc="h on the model force (paper) or on the measured force")
-    alpha: float = _f(20.0, doc="linear class-K gain alpha(h) = alpha h [1/s]", gt=0.0)
+    alpha: float = _f(50.0, doc="linear class-K gain alpha(h) = alpha h [1/s]", gt=0.0)
     acbf_alpha: float = _f(0.0, doc="aCBF class-K gain; 0 is Taylor & Ames' condition [1/s]",
                            ge=0.0)
     u_min: float = _f(-50.0, doc="input lower bound [N]")
@@ -118,7 +118,7 @@ class FilterConfig:
 class AdaptationConfig:
     """Parameter adaptation (eq. 26) and the RaCBF tightening (eq. 9, 27)."""
 
-    gamma: list[float] = _f([2.0e4, 2.0e4], doc="diagonal of Gamma", length=2)
+    gamma: list[float] = _f([3.0e4, 3.0e4], doc="diagonal of Gamma", length=2)
     theta_min: list[float] = _f([900.0, 5.0], doc="lower corner of the parameter box Theta",
                                 length=2)
     theta_max: list[float] = _f([1200.0, 30.0], doc="upper corner of the parameter box Theta",
@@ -144,7 +144,9 @@ class GPConfig:
     max_points: int = _f(300, doc="maximum number of GP data points", ge=1, le=5000)
     data: str = _f("measured", choices=("measured", "oracle"),
                    doc="residual from measured signals or the paper's oracle Delta + eps")
-    savgol_window: int = _f(41, doc="Savitzky-Golay window [steps] for measured rates", ge=5)
+    rate_window: int = _f(20, doc="window [steps] of the measured barrier-rate difference",
+                          ge=1, le=10000)
+    candidate_stride: int = _f(5, doc="steps between candidate data windows", ge=1)
 
 
 @dataclass(frozen=True)
@@ -152,8 +154,11 @@ class LearningConfig:
     """Episodic safe learning (Remark 4.1)."""
 
     max_episodes: int = _f(12, doc="episode cap", ge=1, le=200)
+    min_episodes: int = _f(3, doc="episodes run before a fully feasible one may end learning",
+                           ge=1, le=200)
     points_per_episode: int = _f(40, doc="data points added after each episode", ge=1)
-    stop_margin: float = _f(0.0, doc="stop an episode when the measured barrier falls below [N]")
+    stop_margin: float = _f(0.0, doc="stop an episode when the measured force margin "
+                            "f_meas - f_limit falls below this [N]")
 
 
 @dataclass(frozen=True)
@@ -442,8 +447,6 @@ def _cross_check(cfg: ScenarioConfig) -> None:
                               f"adaptation.theta_min/max [{lo}, {hi}]")
     if any(g <= 0.0 for g in a.gamma):
         raise ConfigError(f"adaptation.gamma must be positive, got {a.gamma}")
-    if cfg.gp.savgol_window % 2 == 0:
-        raise ConfigError(f"gp.savgol_window must be odd, got {cfg.gp.savgol_window}")
     if cfg.contact.true.law == "kelvin_voigt" and cfg.contact.true.n != 1.0:
         raise ConfigError("contact.true.n is a Hunt-Crossley exponent; with law = "
                           "'kelvin_voigt' it must be 1.0 (or set contact.true.law = "

@@ -1,0 +1,82 @@
+"""Adaptive parameter estimate: update law (26), projection on Theta, RaCBF tightening (9)/(27).
+
+``theta_hat_dot = -Gamma (dh/ds F(s))^T = -Gamma (L_F h)^T`` (eq. 26), integrated with explicit
+Euler and projected onto the box ``Theta = [theta_min, theta_max]``. The box is the bound (4):
+with ``theta*`` and ``theta_hat`` both in it, ``|theta_tilde| <= vartheta = theta_max -
+theta_min`` element-wise. The projection only removes the component of the update that points
+out of ``Theta``; it keeps (4) true, which the proof of Theorem 4.1 needs, at the price of the
+exact cancellation in (33) while the estimate sits on a face of the box (see docs/method.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_safety.errors import GammaConditionError
+
+
+class ParameterEstimator:
+    """``theta_hat`` with update law (26) and projection.
+
+    Args:
+        theta0: initial estimate ``[k, b]``, shape (2,).
+        gamma: diagonal of ``Gamma``, shape (2,), positive.
+        theta_min: lower corner of ``Theta``, shape (2,).
+        theta_max: upper corner of ``Theta``, shape (2,).
+    """
+
+    def __init__(self, theta0: np.ndarray, gamma: np.ndarray, theta_min: np.ndarray,
+                 theta_max: np.ndarray) -> None:
+        self.theta0 = np.asarray(theta0, dtype=float).copy()
+        self.gamma = np.asarray(gamma, dtype=float).copy()
+        self.theta_min = np.asarray(theta_min, dtype=float).copy()
+        self.theta_max = np.asarray(theta_max, dtype=float).copy()
+        if np.any(self.gamma <= 0.0):
+            raise ValueError(f"Gamma must be positive definite, got diag {self.gamma}")
+        self.theta = self.theta0.copy()
+
+    @property
+    def vartheta(self) -> np.ndarray:
+        """Maximum possible parameter error (4), shape (2,)."""
+        return self.theta_max - self.theta_min
+
+    def tightening(self) -> float:
+        """RaCBF set tightening ``0.5 vartheta^T Gamma^-1 vartheta`` of (9) [N]."""
+        v = self.vartheta
+        return float(0.5 * np.sum(v * v / self.gamma))
+
+    def check_condition(self, h_r0: float) -> None:
+        """Condition (27): ``lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)``.
+
+        Raises:
+            GammaConditionError: when Gamma is too small, naming the smallest admissible value.
+        """
+        need = float(self.vartheta @ self.vartheta) / (2.0 * h_r0)
+        have = float(np.min(self.gamma))
+        if have < need:
+            raise GammaConditionError(
+                f"adaptation.gamma: lambda_min(Gamma) = {have:g} violates condition (27) "
+                f"lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0) = {need:g} (vartheta = "
+                f"{self.vartheta.tolist()}, h_r0 = {h_r0:g}); raise adaptation.gamma to at "
+                f"least {need:g}, raise adaptation.h_r0, or narrow theta_min/theta_max"
+            )
+
+    def lam(self, dh_dtheta: np.ndarray) -> np.ndarray:
+        """``lambda(s, theta_hat) = theta_hat - Gamma (dh/dtheta)^T`` (eq. 12), shape (2,)."""
+        return self.theta - self.gamma * dh_dtheta
+
+    def rate(self, lF: np.ndarray) -> np.ndarray:
+        """Update law (26): ``-Gamma (L_F h)^T``, shape (2,)."""
+        return -self.gamma * lF
+
+    def update(self, lF: np.ndarray, dt: float) -> None:
+        """One Euler step of (26) followed by the projection onto ``Theta``."""
+        self.theta = np.clip(self.theta + dt * self.rate(lF), self.theta_min, self.theta_max)
+
+    def shrink(self, theta_min: np.ndarray, theta_max: np.ndarray) -> None:
+        """Set-membership identification: intersect ``Theta`` with a new box (never grow it)."""
+        lo = np.maximum(self.theta_min, theta_min)
+        hi = np.minimum(self.theta_max, theta_max)
+        if np.all(lo <= hi):
+            self.theta_min, self.theta_max = lo, hi
+            self.theta = np.clip(self.theta, lo, hi)

@@ -1,0 +1,56 @@
+"""Safety filters: ``none``, ``cbf``, ``acbf``, ``racbf``, ``gpcbf``, ``gpracbf``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_safety.adaptation import ParameterEstimator
+from robot_safety.barrier import ContactForceBarrier
+from robot_safety.config import FILTER_NAMES, ScenarioConfig
+from robot_safety.filters.acbf import ACBF
+from robot_safety.filters.base import BarrierFilter, FilterOutput, SafetyFilter, StepRecord
+from robot_safety.filters.cbf import CBF
+from robot_safety.filters.gp_residual import GPResidual
+from robot_safety.filters.gpcbf import GPCBF
+from robot_safety.filters.gpracbf import GPRaCBF
+from robot_safety.filters.racbf import RaCBF
+
+
+def make_filter(name: str, cfg: ScenarioConfig, mass: float) -> SafetyFilter:
+    """Build filter ``name`` for a scenario whose axis mass is ``mass`` [kg].
+
+    Raises:
+        ValueError: unknown name.
+        GammaConditionError: RaCBF/GPRaCBF with a Gamma that violates (27).
+    """
+    barrier = ContactForceBarrier(cfg.f_limit, mass, cfg.filter.barrier)
+    theta0 = np.array([cfg.contact.model.k, cfg.contact.model.b])
+    fc = cfg.filter
+    common = dict(u_min=fc.u_min, u_max=fc.u_max, solver=fc.solver)
+
+    def estimator() -> ParameterEstimator:
+        a = cfg.adaptation
+        return ParameterEstimator(theta0, np.array(a.gamma), np.array(a.theta_min),
+                                  np.array(a.theta_max))
+
+    def residual() -> GPResidual:
+        return GPResidual(cfg.gp, cfg.learning, barrier)
+
+    if name == "none":
+        return SafetyFilter(barrier, theta0)
+    if name == "cbf":
+        return CBF(barrier, theta0, fc.alpha, **common)
+    if name == "acbf":
+        return ACBF(barrier, estimator(), fc.acbf_alpha, **common)
+    if name == "racbf":
+        return RaCBF(barrier, estimator(), fc.alpha, h_r0=cfg.adaptation.h_r0, **common)
+    if name == "gpcbf":
+        return GPCBF(barrier, theta0, fc.alpha, residual=residual(), **common)
+    if name == "gpracbf":
+        return GPRaCBF(barrier, estimator(), fc.alpha, h_r0=cfg.adaptation.h_r0,
+                       residual=residual(), **common)
+    raise ValueError(f"unknown filter '{name}' (allowed: {', '.join(FILTER_NAMES)})")
+
+
+__all__ = ["ACBF", "CBF", "GPCBF", "GPRaCBF", "RaCBF", "BarrierFilter", "FilterOutput",
+           "SafetyFilter", "StepRecord", "make_filter", "FILTER_NAMES"]

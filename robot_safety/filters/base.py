@@ -1,0 +1,165 @@
+"""The safety-filter interface and the constraint terms every CBF-family filter shares.
+
+A filter maps the nominal command ``u_nom`` to ``u_safe`` by solving the scalar safety problem
+(:mod:`robot_safety.solvers.problem`) built from the barrier's Lie derivatives, optionally with
+the adaptive ``lambda`` (eq. 12), the RaCBF tightening (eq. 9) and the GP terms (eq. 21/25)::
+
+    dh/ds (f + F lambda + g u) + mu(s, u) - beta sigma(s, u) + alpha (h - c) >= 0
+
+Adding a filter needs a subclass, not a change to the simulation loop.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_safety.barrier import BarrierTerms, ContactForceBarrier
+from robot_safety.plants.base import AxisState
+from robot_safety.solvers import ScalarSafetyProblem, SolverFn, make_solver
+
+
+@dataclass(frozen=True)
+class FilterOutput:
+    """One step of a safety filter.
+
+    Attributes:
+        u: command to apply [N] (finite even when infeasible).
+        feasible: the constraint held at ``u``.
+        h: barrier value the filter saw [N].
+        constraint: constraint left side at ``u``.
+        gp_mu: GP mean at ``(s, u)`` (NaN-free; 0 without a GP).
+        gp_sigma: GP standard deviation at ``(s, u)`` (0 without a GP).
+        solve_time_s: solver backend time [s].
+        status: solver status text.
+    """
+
+    u: float
+    feasible: bool
+    h: float
+    constraint: float
+    gp_mu: float = 0.0
+    gp_sigma: float = 0.0
+    solve_time_s: float = 0.0
+    status: str = "pass-through"
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What an episode keeps of a step for learning (measured and TRUE signals)."""
+
+    s_meas: np.ndarray  # [x, xdot] measured
+    f_meas: float
+    u: float
+    s_true: np.ndarray
+    f_true: float
+
+
+class SafetyFilter(ABC):
+    """Base class: pass-through plus the hooks the simulation loop calls.
+
+    Attributes:
+        name: registry name.
+        is_socp: whether the filter solves an SOCP (GP filters).
+        learns: whether the filter runs episodic learning.
+    """
+
+    name = "none"
+    is_socp = False
+    learns = False
+
+    def __init__(self, barrier: ContactForceBarrier, theta0: np.ndarray) -> None:
+        self.barrier = barrier
+        self.theta0 = np.asarray(theta0, dtype=float).copy()
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """Current parameter estimate ``[k, b]`` (the fixed model for non-adaptive filters)."""
+        return self.theta0
+
+    def reset_episode(self) -> None:
+        """Called before every episode."""
+
+    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+        """Map ``u_nom`` to the command to apply."""
+        h = self.barrier.value(meas.x, meas.xdot, meas.f, self.theta_hat)
+        return FilterOutput(u=u_nom, feasible=True, h=h, constraint=h)
+
+    def after_step(self, dt: float) -> None:
+        """Called after the plant advanced one step (adaptation)."""
+
+    def end_episode(self, records: list[StepRecord], dt: float, rng: np.random.Generator,
+                    ) -> dict[str, float]:
+        """Called after every episode with its records; returns learning statistics."""
+        return {}
+
+    def stats(self) -> dict[str, object]:
+        """Filter-specific numbers for ``summary.json``."""
+        return {}
+
+
+class BarrierFilter(SafetyFilter):
+    """CBF-family filter: builds the scalar safety problem and solves it.
+
+    Subclasses provide ``lam`` (the parameters in ``F lambda``), ``tightening`` (``c``) and the
+    GP prediction; the problem construction is shared.
+
+    Args:
+        barrier: the contact-force barrier.
+        theta0: model parameters ``[k, b]``.
+        alpha: linear class-K gain [1/s].
+        u_min: input lower bound [N].
+        u_max: input upper bound [N].
+        solver: backend name (see :func:`robot_safety.solvers.make_solver`).
+    """
+
+    name = "cbf"
+
+    def __init__(self, barrier: ContactForceBarrier, theta0: np.ndarray, alpha: float,
+                 u_min: float, u_max: float, solver: str = "auto") -> None:
+        super().__init__(barrier, theta0)
+        self.alpha, self.u_min, self.u_max = alpha, u_min, u_max
+        self._solve: SolverFn = make_solver(solver, self.is_socp)
+        self._terms: BarrierTerms | None = None
+        self._h = 0.0
+        self._gp_mean = np.zeros(2)
+
+    # -- pieces a subclass may override ---------------------------------------------------
+    def lam(self, terms: BarrierTerms) -> np.ndarray:
+        """Parameters used in ``F(s) lambda`` (fixed model: ``theta0``)."""
+        return self.theta_hat
+
+    def tightening(self) -> float:
+        """``c`` in ``alpha (h - c)`` (0 without robustness)."""
+        return 0.0
+
+    def gp_terms(self, s: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """GP mean coefficients (2,), beta and the 2x2 variance factor (zeros without a GP)."""
+        return np.zeros(2), 0.0, np.zeros((2, 2))
+
+    # -- shared construction --------------------------------------------------------------
+    def build(self, meas: AxisState, u_nom: float) -> ScalarSafetyProblem:
+        """The step's safety problem (inspectable before solving)."""
+        terms = self.barrier.terms(meas.x, meas.xdot, meas.f, self.theta_hat)
+        self._terms, self._h = terms, terms.h
+        mean, beta, R = self.gp_terms(np.array([meas.x, meas.xdot]))
+        self._gp_mean = mean
+        a = (terms.lf + float(terms.lF @ self.lam(terms))
+             + self.alpha * (terms.h - self.tightening()) + float(mean[0]))
+        b = terms.lg + float(mean[1])
+        return ScalarSafetyProblem(u_nom=u_nom, a=a, b=b, u_min=self.u_min, u_max=self.u_max,
+                                   beta=beta, R=R)
+
+    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+        """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
+        t0 = time.perf_counter()
+        prob = self.build(meas, u_nom)
+        sol = self._solve(prob)
+        mu = float(self._gp_mean[0] + self._gp_mean[1] * sol.u)
+        sigma = float(np.hypot(*(prob.R @ np.array([1.0, sol.u]))))
+        return FilterOutput(u=sol.u, feasible=sol.feasible, h=self._h, constraint=sol.constraint,
+                            gp_mu=mu, gp_sigma=sigma, solve_time_s=time.perf_counter() - t0,
+                            status=sol.status)

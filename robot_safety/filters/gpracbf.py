@@ -1,0 +1,39 @@
+"""GPRaCBF (the paper's method): RaCBF plus the GP on the residual ``Delta``, eq. (24)/(25), SOCP."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_safety.adaptation import ParameterEstimator
+from robot_safety.barrier import ContactForceBarrier
+from robot_safety.filters.gp_residual import GPResidual
+from robot_safety.filters.gpcbf import GPTermsMixin
+from robot_safety.filters.racbf import RaCBF
+
+
+class GPRaCBF(GPTermsMixin, RaCBF):
+    """``dh/ds (f + F lambda + g u) + mu - beta sigma + alpha (h - c) >= 0`` (GPRaCBF-SOCP).
+
+    The GP learns the residual against the adapted ``theta_hat`` (Remark 4.1: the estimate is
+    carried from episode to episode), so it holds only what the parametric model cannot.
+    """
+
+    name = "gpracbf"
+
+    def __init__(self, barrier: ContactForceBarrier, estimator: ParameterEstimator,
+                 alpha: float, u_min: float, u_max: float, h_r0: float, residual: GPResidual,
+                 solver: str = "auto") -> None:
+        super().__init__(barrier, estimator, alpha, u_min, u_max, h_r0, solver)
+        self.residual = residual
+
+    def theta_ref(self) -> np.ndarray:
+        """The current estimate."""
+        return self.estimator.theta
+
+    def reset_episode(self) -> None:
+        """Targets follow the estimate carried into the new episode."""
+        self.residual.retarget(self.estimator.theta)
+
+    def stats(self) -> dict[str, object]:
+        """RaCBF and GP numbers."""
+        return {**super().stats(), **self.gp_stats()}

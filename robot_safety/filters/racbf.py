@@ -1,0 +1,33 @@
+"""Robust adaptive CBF (Lopez, Slotine & How 2020): tightened set (9), constraint (10), as a QP."""
+
+from __future__ import annotations
+
+from robot_safety.adaptation import ParameterEstimator
+from robot_safety.barrier import ContactForceBarrier
+from robot_safety.filters.acbf import ACBF
+
+
+class RaCBF(ACBF):
+    """``dh/ds (f + F lambda + g u) + alpha (h - 0.5 vartheta^T Gamma^-1 vartheta) >= 0``.
+
+    Condition (27) on ``Gamma`` is checked at construction.
+
+    Raises:
+        GammaConditionError: ``lambda_min(Gamma) < |vartheta|^2 / (2 h_r0)``.
+    """
+
+    name = "racbf"
+
+    def __init__(self, barrier: ContactForceBarrier, estimator: ParameterEstimator,
+                 alpha: float, u_min: float, u_max: float, h_r0: float,
+                 solver: str = "auto") -> None:
+        estimator.check_condition(h_r0)
+        super().__init__(barrier, estimator, alpha, u_min, u_max, solver)
+
+    def tightening(self) -> float:
+        """``0.5 vartheta^T Gamma^-1 vartheta`` (eq. 9), shrinking if SMID shrinks Theta."""
+        return self.estimator.tightening()
+
+    def stats(self) -> dict[str, object]:
+        """Adds the tightening."""
+        return {**super().stats(), "tightening_N": self.tightening()}

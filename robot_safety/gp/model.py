@@ -1,0 +1,215 @@
+"""GP posterior of the barrier residual (eqs. 17, 18) and the confidence scale beta (Thm. 3.2).
+
+With the ADP kernel the posterior at a query state ``s*`` is affine in ``y = [1, u]`` for the
+mean and a quadratic form for the variance::
+
+    mu(u) = m^T y,          m = k_*Y (K_c + sigma_n^2 I)^-1 z                       (17)
+    sigma^2(u) = y^T S y,   S = diag(k_1(s*,s*), k_2(s*,s*)) - k_*Y (K_c + sigma_n^2 I)^-1 k_*Y^T (18)
+
+where ``k_*Y`` (2, N) stacks ``k_1(s*, X)`` and ``k_2(s*, X) * U``. The 2x2 ``S`` is returned as
+an upper-triangular ``R`` with ``R^T R = S``, so ``sigma(u) = |R y|_2`` and the GP chance
+constraint is a single second-order cone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_solve, solve_triangular
+
+from robot_safety.gp.kernels import ADPKernel, SquaredExponential
+
+
+@dataclass(frozen=True)
+class GPPrediction:
+    """Posterior of ``Delta(s*, u)`` as a function of ``u``.
+
+    Attributes:
+        mean: ``m`` with ``mu(u) = m[0] + m[1] u``, shape (2,).
+        chol: upper-triangular ``R`` (2, 2) with ``sigma(u) = |R [1, u]|``.
+    """
+
+    mean: np.ndarray
+    chol: np.ndarray
+
+    def mu(self, u: float) -> float:
+        """Posterior mean at input ``u``."""
+        return float(self.mean[0] + self.mean[1] * u)
+
+    def sigma(self, u: float) -> float:
+        """Posterior standard deviation at input ``u``."""
+        return float(np.linalg.norm(self.chol @ np.array([1.0, u])))
+
+
+def theorem_beta(rkhs_bound: float, info_gain: float, n_points: int, delta: float) -> float:
+    """Theorem 3.2: ``beta = (2 B^2 + 300 gamma_{N+1} ln^3((N+1)/delta))^0.5``."""
+    return math.sqrt(2.0 * rkhs_bound**2
+                     + 300.0 * info_gain * math.log((n_points + 1) / delta) ** 3)
+
+
+def _chol2(S: np.ndarray) -> np.ndarray:
+    """Upper-triangular ``R`` with ``R^T R = S`` for a symmetric 2x2 ``S`` (PSD-clipped)."""
+    s00 = max(float(S[0, 0]), 0.0)
+    s01 = float(S[0, 1])
+    s11 = max(float(S[1, 1]), 0.0)
+    tiny = 1e-12 * (1.0 + s00 + s11)
+    if s00 <= tiny:
+        return np.array([[0.0, 0.0], [0.0, math.sqrt(s11)]])
+    r00 = math.sqrt(s00)
+    r01 = s01 / r00
+    return np.array([[r00, r01], [0.0, math.sqrt(max(s11 - r01 * r01, 0.0))]])
+
+
+class ADPGaussianProcess:
+    """GP regression on ``Delta(s, u)`` with the ADP compound kernel.
+
+    Keeps the Cholesky factor of ``K_c + sigma_n^2 I`` and appends to it as points arrive, so a
+    prediction costs two kernel rows and one triangular solve.
+
+    Args:
+        length_scales: SE length scales on ``s = [x, xdot]``, shape (2,).
+        amplitudes: SE standard deviations ``(sigma_1, sigma_2)`` of ``k_1`` and ``k_2``.
+        noise_std: observation noise ``sigma_n``.
+    """
+
+    def __init__(self, length_scales: np.ndarray, amplitudes: tuple[float, float],
+                 noise_std: float) -> None:
+        self.length_scales = np.asarray(length_scales, dtype=float)
+        self.noise_std = float(noise_std)
+        self.set_amplitudes(amplitudes)
+        self.S = np.zeros((0, 2))
+        self.U = np.zeros(0)
+        self.Z = np.zeros(0)
+        self._L = np.zeros((0, 0))
+        self._alpha = np.zeros(0)
+
+    # -- hyper-parameters ---------------------------------------------------------------
+    def set_amplitudes(self, amplitudes: tuple[float, float]) -> None:
+        """Set ``(sigma_1, sigma_2)`` (refactor the data, if any)."""
+        self.amplitudes = (float(amplitudes[0]), float(amplitudes[1]))
+        self.kernel = ADPKernel(SquaredExponential(self.length_scales, self.amplitudes[0]),
+                                SquaredExponential(self.length_scales, self.amplitudes[1]))
+        if hasattr(self, "S") and len(self.U):
+            self._refactor()
+
+    @property
+    def n_points(self) -> int:
+        """Number of data points."""
+        return len(self.U)
+
+    # -- data ---------------------------------------------------------------------------
+    def set_data(self, S: np.ndarray, U: np.ndarray, Z: np.ndarray) -> None:
+        """Replace all data: states ``S`` (N, 2), inputs ``U`` (N,), targets ``Z`` (N,)."""
+        self.S = np.asarray(S, dtype=float).reshape(-1, 2)
+        self.U = np.asarray(U, dtype=float).reshape(-1)
+        self.Z = np.asarray(Z, dtype=float).reshape(-1)
+        if not len(self.S) == len(self.U) == len(self.Z):
+            raise ValueError("S, U and Z must have the same number of rows")
+        self._refactor()
+
+    def set_targets(self, Z: np.ndarray) -> None:
+        """Replace the targets only (the factor depends on inputs alone)."""
+        self.Z = np.asarray(Z, dtype=float).reshape(-1)
+        self._alpha = self._solve(self.Z)
+
+    def _refactor(self) -> None:
+        n = len(self.U)
+        if n == 0:
+            self._L = np.zeros((0, 0))
+            self._alpha = np.zeros(0)
+            return
+        K = self.kernel.gram(self.S, self.U) + self.noise_std**2 * np.eye(n)
+        self._L = np.linalg.cholesky(K)
+        self._alpha = self._solve(self.Z)
+
+    def _solve(self, rhs: np.ndarray) -> np.ndarray:
+        if len(rhs) == 0:
+            return np.zeros(0)
+        return cho_solve((self._L, True), rhs)
+
+    def append(self, s: np.ndarray, u: float, z: float) -> None:
+        """Add one point, updating the Cholesky factor by one row (O(N^2))."""
+        s = np.asarray(s, dtype=float).reshape(1, 2)
+        n = len(self.U)
+        kss = float(self.kernel.gram(s, np.array([u]))[0, 0]) + self.noise_std**2
+        if n:
+            k = self.kernel.gram(self.S, self.U, s, np.array([u]))[:, 0]
+            row = solve_triangular(self._L, k, lower=True)
+            d = math.sqrt(max(kss - float(row @ row), 1e-12 * kss))
+            L = np.zeros((n + 1, n + 1))
+            L[:n, :n] = self._L
+            L[n, :n] = row
+            L[n, n] = d
+        else:
+            L = np.array([[math.sqrt(kss)]])
+        self._L = L
+        self.S = np.vstack([self.S, s])
+        self.U = np.append(self.U, u)
+        self.Z = np.append(self.Z, z)
+        self._alpha = self._solve(self.Z)
+
+    # -- inference ----------------------------------------------------------------------
+    def _kstar(self, s: np.ndarray) -> np.ndarray:
+        """``k_*Y^T``, shape (N, 2)."""
+        s = np.asarray(s, dtype=float).reshape(1, 2)
+        k1 = self.kernel.k1(self.S, s)[:, 0]
+        k2 = self.kernel.k2(self.S, s)[:, 0] * self.U
+        return np.column_stack([k1, k2])
+
+    def predict(self, s: np.ndarray) -> GPPrediction:
+        """Posterior of ``Delta(s, .)`` as an affine mean and a 2x2 variance factor."""
+        G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
+        if self.n_points == 0:
+            return GPPrediction(np.zeros(2), _chol2(G))
+        Ks = self._kstar(s)
+        mean = Ks.T @ self._alpha
+        V = solve_triangular(self._L, Ks, lower=True, check_finite=False)
+        S = G - V.T @ V
+        return GPPrediction(mean, _chol2(S))
+
+    def predict_batch(self, S: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and standard deviation at many ``(s_i, u_i)``, shapes (M,), (M,)."""
+        S = np.asarray(S, dtype=float).reshape(-1, 2)
+        U = np.asarray(U, dtype=float).reshape(-1)
+        prior = self.kernel.k1.diag_value() + U * U * self.kernel.k2.diag_value()
+        if self.n_points == 0:
+            return np.zeros(len(U)), np.sqrt(prior)
+        Kq = self.kernel.gram(self.S, self.U, S, U)  # (N, M)
+        mean = Kq.T @ self._alpha
+        V = solve_triangular(self._L, Kq, lower=True, check_finite=False)
+        var = prior - np.sum(V * V, axis=0)
+        return mean, np.sqrt(np.maximum(var, 0.0))
+
+    def information_gain(self) -> float:
+        """``0.5 log det(I + sigma_n^-2 K_c)`` on the current data (the usual gamma estimate)."""
+        if self.n_points == 0:
+            return 0.0
+        logdet = 2.0 * float(np.sum(np.log(np.diag(self._L))))
+        return 0.5 * (logdet - self.n_points * math.log(self.noise_std**2))
+
+    def log_marginal_likelihood(self) -> float:
+        """``log p(z | X, U)`` of the current data and hyper-parameters."""
+        n = self.n_points
+        if n == 0:
+            return 0.0
+        return float(-0.5 * self.Z @ self._alpha - np.sum(np.log(np.diag(self._L)))
+                     - 0.5 * n * math.log(2.0 * math.pi))
+
+    def fit_amplitudes(self, base: tuple[float, float],
+                       factors: np.ndarray | None = None) -> tuple[float, float]:
+        """Maximise the marginal likelihood over amplitudes ``base * factor`` on a log grid."""
+        if self.n_points == 0:
+            self.set_amplitudes(base)
+            return self.amplitudes
+        grid = np.geomspace(0.01, 100.0, 17) if factors is None else np.asarray(factors)
+        best, best_lml = base, -math.inf
+        for f1 in grid:
+            for f2 in grid:
+                self.set_amplitudes((base[0] * f1, base[1] * f2))
+                lml = self.log_marginal_likelihood()
+                if lml > best_lml:
+                    best, best_lml = self.amplitudes, lml
+        self.set_amplitudes(best)
+        return best

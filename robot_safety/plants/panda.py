@@ -1,0 +1,318 @@
+"""The 7-DoF Franka Panda pressing its TCP on a plane (DESIGN §4; outer loop eq. 40 with m = m_d).
+
+The outer loop turns the commanded normal force ``u`` into a normal acceleration
+``y = (u + f_c,meas) / m_d``; an operational-space inverse-dynamics inner loop on a perturbed
+copy of the model (the model error ``w_r``) realises it, and the TRUE model, with joint friction
+the controller does not know and the TRUE contact law, is integrated by ABA.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from robot_safety.config import ModelErrorConfig, ScenarioConfig
+from robot_safety.errors import ConfigError, ScenarioError
+from robot_safety.plants.base import AxisPlant, AxisState
+from robot_safety.plants.point_mass import make_contact_law
+from robot_safety.robot import load_panda_arm
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+#: Tikhonov term lambda^2 of the damped task solve ``(J J^T + lambda^2 I)`` [mixed m^2, rad^2].
+#: At the default posture sigma_min(J)^2 ~ 0.04, so the task is realised to ~2.5e-7 relative.
+JACOBIAN_DAMPING: float = 1e-8
+
+#: Velocity scale of the smooth Coulomb friction ``tanh(v / COULOMB_VELOCITY)`` [rad/s].
+COULOMB_VELOCITY: float = 0.01
+
+#: Largest initial penetration accepted at the start posture [m].
+MAX_START_PENETRATION: float = 1e-4
+
+#: Smallest factor applied to a link mass or inertia by the model error (keeps them positive).
+MIN_SCALE_FACTOR: float = 0.05
+
+
+def perturbed_model(model: pin.Model, err: ModelErrorConfig,
+                    rng: np.random.Generator) -> pin.Model:
+    """Return a copy of ``model`` with per-link inertial errors: the controller's belief.
+
+    For each moving link ``i`` (joints 1..njoints-1; the fixed base does not enter the dynamics)
+    draws, in this order, ``mass_i *= 1 + N(0, mass_scale)``, the rotational inertia about the
+    COM ``I_i *= 1 + N(0, inertia_scale)`` (a uniform positive scale keeps ``I_i`` symmetric
+    positive definite and satisfying the triangle inequalities) and ``c_i += N(0, com_offset)``
+    per axis. Factors are floored at :data:`MIN_SCALE_FACTOR`. All-zero scales return an exact
+    copy. Kinematics are untouched.
+
+    Args:
+        model: the TRUE model.
+        err: the ``panda.model_error`` section.
+        rng: generator of the errors (``panda.model_error_seed``).
+
+    Returns:
+        The perturbed copy; ``model`` is not modified.
+    """
+    out = model.copy()
+    for i in range(1, model.njoints):
+        inertia = model.inertias[i]
+        k_mass = max(MIN_SCALE_FACTOR, 1.0 + err.mass_scale * rng.standard_normal())
+        k_rot = max(MIN_SCALE_FACTOR, 1.0 + err.inertia_scale * rng.standard_normal())
+        dc_in_link = err.com_offset * rng.standard_normal(3)
+        out.inertias[i] = pin.Inertia(
+            float(inertia.mass) * k_mass,
+            np.array(inertia.lever) + dc_in_link,
+            np.array(inertia.inertia) * k_rot,
+        )
+    return out
+
+
+class PandaPlant(AxisPlant):
+    """Panda arm whose TCP is driven along the normal of a contact plane.
+
+    Geometry (DESIGN §2): the plane has outward unit normal ``n`` (``panda.plane.normal``,
+    normalised) and passes through ``p_surface = p_tcp(q0) - gap n + offset`` with
+    ``gap = panda.plane.gap`` and ``offset = panda.plane.point`` (a world-frame shift of the
+    plane point from the TCP's start position; only ``offset . n`` moves the plane). The
+    penetration is ``x = (p_surface - p_tcp) . n`` and ``xdot = -(v_tcp . n)``.
+
+    Contact: the TRUE law gives ``f_c(x, xdot) <= 0``; the surface pushes the TCP with the world
+    force ``F = -f_c n``, applied as joint torques ``J_lin(q)^T F`` (frame Jacobian in
+    LOCAL_WORLD_ALIGNED).
+
+    Plant: ``qdd = ABA(q, v, tau + J^T F - tau_fric)`` with ``tau_fric = b_v v + tau_c
+    tanh(v / 0.01)``, integrated by semi-implicit Euler on the manifold in ``panda.substeps``
+    substeps per control period (torque held, contact recomputed every substep).
+
+    Controller (each control period, on MEASURED ``q, v, f`` and the perturbed model):
+    ``y = (u + f_meas) / m_d`` (eq. 40); 6-D task acceleration in LOCAL_WORLD_ALIGNED
+    ``a_lin = -y n + P_t (kp (p_ref - p) - kd v_lin)`` with ``P_t = I - n n^T`` and
+    ``a_ang = kp log3(R_ref R^T) - kd omega`` (the start pose held on the 5 other axes); posture
+    ``qdd_0 = kp_posture (q0 - q) - kd_posture v`` projected into the task null space;
+    ``qdd_cmd = qdd_0 + J^T (J J^T + lambda^2 I)^-1 (a_task - Jdot v - J qdd_0)`` and
+    ``tau = M_hat qdd_cmd + h_hat - J^T F_hat`` with ``F_hat = -f_meas n``, clipped to the
+    effort limits. With zero model error and noise the penetration acceleration is exactly
+    ``y``.
+
+    Attributes:
+        dt: control period [s].
+        mass: the outer-loop axis mass ``m_d`` [kg].
+    """
+
+    def __init__(self, cfg: ScenarioConfig) -> None:
+        """Build the TRUE and controller models and validate the scenario.
+
+        Args:
+            cfg: the scenario; uses ``panda``, ``contact.true`` and ``sim.dt``.
+
+        Raises:
+            ConfigError: the contact frame does not exist (``panda.frame``) or ``panda.q0`` lies
+                outside the joint position limits.
+            ScenarioError: the start posture is already inside the surface.
+        """
+        pc = cfg.panda
+        err = pc.model_error
+        arm = load_panda_arm()
+        self.dt = cfg.sim.dt
+        self.mass = pc.axis_mass
+        self._model = arm.model
+        self._data = self._model.createData()
+        self._fid = arm.frame_id(pc.frame)
+        self._nv = int(self._model.nv)
+        self._q0 = np.array(pc.q0, dtype=float)
+        self._check_posture(self._q0)
+        self._tau_max = np.array(self._model.effortLimit, dtype=float)  # [N m]
+        self._v_max = np.array(self._model.velocityLimit, dtype=float)  # [rad/s]
+
+        model_rng = np.random.default_rng(pc.model_error_seed)
+        self._model_hat = perturbed_model(self._model, err, model_rng)
+        self._data_hat = self._model_hat.createData()
+
+        self._law = make_contact_law(cfg.contact.true)
+        self._substeps = pc.substeps
+        self._dt_sub = self.dt / pc.substeps  # [s]
+        self._viscous = err.viscous_friction  # [N m s/rad]
+        self._coulomb = err.coulomb_friction  # [N m]
+        self._noise_std = np.concatenate([np.full(self._nv, err.q_noise_std),
+                                          np.full(self._nv, err.v_noise_std),
+                                          [err.force_noise_std]])
+
+        # Start pose and plane.
+        pin.framesForwardKinematics(self._model, self._data, self._q0)
+        oMf_start = self._data.oMf[self._fid]
+        self._p_ref_in_world = np.array(oMf_start.translation)
+        self._R_ref_in_world = np.array(oMf_start.rotation)
+        normal = np.array(pc.plane.normal, dtype=float)
+        self._normal_in_world = normal / np.linalg.norm(normal)
+        self._p_surface_in_world = (self._p_ref_in_world - pc.plane.gap * self._normal_in_world
+                                    + np.array(pc.plane.point, dtype=float))
+        self._n_dot_p_surface = float(self._normal_in_world @ self._p_surface_in_world)  # [m]
+        x_start = self._n_dot_p_surface - float(self._normal_in_world @ self._p_ref_in_world)
+        if x_start > MAX_START_PENETRATION:
+            raise ScenarioError(
+                f"the start posture panda.q0 is already {x_start * 1e3:.3f} mm inside the "
+                f"surface (at most {MAX_START_PENETRATION * 1e3:.1f} mm allowed): the plane "
+                f"point is p_tcp(q0) - panda.plane.gap * n + panda.plane.point, so raise "
+                f"panda.plane.gap (= {pc.plane.gap}) or reduce panda.plane.point . n "
+                f"(= {float(np.dot(pc.plane.point, self._normal_in_world)):.4g} m)")
+        self._P_tangent = np.eye(3) - np.outer(self._normal_in_world, self._normal_in_world)
+
+        self._kp_pose, self._kd_pose = pc.kp_pose, pc.kd_pose
+        self._kp_posture, self._kd_posture = pc.kp_posture, pc.kd_posture
+        self._damping_6 = JACOBIAN_DAMPING * np.eye(6)
+        self._zeros_nv = np.zeros(self._nv)
+        self._a_task = np.zeros(6)
+
+        self.reset(np.random.default_rng(cfg.seed))
+
+    # ------------------------------------------------------------------ validation
+
+    def _check_posture(self, q0: np.ndarray) -> None:
+        lower = self._model.lowerPositionLimit
+        upper = self._model.upperPositionLimit
+        for i in range(self._nv):
+            if not lower[i] <= q0[i] <= upper[i]:
+                raise ConfigError(
+                    f"panda.q0[{i}] ({self._model.names[i + 1]}): got {q0[i]!r} rad, must lie "
+                    f"within the joint limits [{lower[i]:.4f}, {upper[i]:.4f}] rad")
+
+    # ------------------------------------------------------------------ AxisPlant
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Return to ``q0`` at rest, clear the counters; ``rng`` drives the sensor noise.
+
+        Args:
+            rng: generator of every measurement noise sample of the episode.
+        """
+        self._rng = rng
+        self._q = self._q0.copy()
+        self._v = np.zeros(self._nv)
+        self._tau = np.zeros(self._nv)
+        self._saturated_steps = 0
+        self._velocity_steps = 0
+        self._true_kinematics()
+        self._sense()
+
+    def measured(self) -> AxisState:
+        """Return penetration and rate (measured ``q, v``, controller kinematics) and force."""
+        return self._meas
+
+    def true_state(self) -> AxisState:
+        """Return the TRUE penetration, rate and contact force."""
+        return AxisState(self._x, self._xdot, self._f_c)
+
+    def step(self, u: float) -> None:
+        """Apply the commanded normal force ``u`` [N] (``> 0`` pushes into the surface).
+
+        Args:
+            u: commanded normal force [N].
+        """
+        tau = self._inner_loop((u + self._f_meas) / self.mass)
+        tau_max = self._tau_max
+        if np.any(np.abs(tau) > tau_max):
+            self._saturated_steps += 1
+            tau = np.clip(tau, -tau_max, tau_max)
+        self._tau = tau
+        model, data, h = self._model, self._data, self._dt_sub
+        for _ in range(self._substeps):
+            v = self._v
+            tau_total = tau - self._f_c * self._jn
+            if self._viscous:
+                tau_total = tau_total - self._viscous * v
+            if self._coulomb:
+                tau_total = tau_total - self._coulomb * np.tanh(v / COULOMB_VELOCITY)
+            a = pin.aba(model, data, self._q, v, tau_total)
+            self._v = v + h * a
+            self._q = pin.integrate(model, self._q, h * self._v)
+            self._true_kinematics()
+        if np.any(np.abs(self._v) > self._v_max):
+            self._velocity_steps += 1
+        self._sense()
+
+    def extras(self) -> dict[str, np.ndarray]:
+        """Return TRUE ``q`` (7,), ``v`` (7,), applied (clipped) ``tau`` (7,), ``p_tcp`` (3,)."""
+        return {"q": self._q.copy(), "v": self._v.copy(), "tau": self._tau.copy(),
+                "p_tcp": self._p_tcp_in_world.copy()}
+
+    def constants(self) -> dict[str, np.ndarray]:
+        """Return the plane's outward unit ``normal`` (3,) and ``plane_point`` (3,) [m]."""
+        return {"normal": self._normal_in_world.copy(),
+                "plane_point": self._p_surface_in_world.copy()}
+
+    def counters(self) -> dict[str, int]:
+        """Count steps with any torque clipped and steps ending with any ``|v|`` over limit."""
+        return {"torque_saturated_steps": self._saturated_steps,
+                "velocity_limit_steps": self._velocity_steps}
+
+    # ------------------------------------------------------------------ extra queries
+
+    def contact_force_in_world(self) -> np.ndarray:
+        """Return the TRUE surface force on the TCP in world, ``-f_c n``, shape (3,) [N]."""
+        return -self._f_c * self._normal_in_world
+
+    def joint_torques_from_tcp_force(self, q: np.ndarray,
+                                     force_in_world: np.ndarray) -> np.ndarray:
+        """Joint torques ``J_lin(q)^T F`` of a pure force at the contact-frame origin.
+
+        Uses the TRUE model and the same Jacobian (LOCAL_WORLD_ALIGNED) as the plant.
+
+        Args:
+            q: joint positions of shape (7,) [rad].
+            force_in_world: force on the TCP in world axes, of shape (3,) [N].
+
+        Returns:
+            Joint torques of shape (7,) [N m].
+        """
+        data = self._model.createData()
+        pin.computeJointJacobians(self._model, data, np.asarray(q, dtype=float))
+        jac = pin.getFrameJacobian(self._model, data, self._fid, LWA)
+        return jac[:3].T @ np.asarray(force_in_world, dtype=float)
+
+    # ------------------------------------------------------------------ internals
+
+    def _true_kinematics(self) -> None:
+        """TCP position, penetration, rate and contact force of the TRUE state."""
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, self._q)
+        jac = pin.getFrameJacobian(model, data, self._fid, LWA)  # also updates oMf[fid]
+        self._jn = jac[:3].T @ self._normal_in_world  # J_lin^T n, (7,)
+        self._p_tcp_in_world = data.oMf[self._fid].translation.copy()
+        self._x = self._n_dot_p_surface - float(self._normal_in_world @ self._p_tcp_in_world)
+        self._xdot = -float(self._jn @ self._v)
+        self._f_c = self._law.force(self._x, self._xdot)
+
+    def _sense(self) -> None:
+        """Sample the sensors and evaluate the controller's kinematics at the measurement."""
+        nv = self._nv
+        noise = self._noise_std * self._rng.standard_normal(2 * nv + 1)
+        q_m = self._q + noise[:nv]
+        v_m = self._v + noise[nv:2 * nv]
+        self._f_meas = self._f_c + float(noise[2 * nv])
+        model, data, fid = self._model_hat, self._data_hat, self._fid
+        pin.forwardKinematics(model, data, q_m, v_m, self._zeros_nv)  # a = drift (qdd = 0)
+        pin.computeJointJacobians(model, data)
+        self._jac_hat = pin.getFrameJacobian(model, data, fid, LWA)
+        self._drift_hat = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
+        self._twist_hat = pin.getFrameVelocity(model, data, fid, LWA).vector
+        oMf = data.oMf[fid]
+        self._p_hat = oMf.translation.copy()
+        self._R_hat = oMf.rotation.copy()
+        self._q_m, self._v_m = q_m, v_m
+        n = self._normal_in_world
+        self._meas = AxisState(self._n_dot_p_surface - float(n @ self._p_hat),
+                               -float(n @ self._twist_hat[:3]), self._f_meas)
+
+    def _inner_loop(self, y: float) -> np.ndarray:
+        """Inverse-dynamics torque (7,) [N m] realising penetration acceleration ``y`` [m/s^2]."""
+        kp, kd = self._kp_pose, self._kd_pose
+        n = self._normal_in_world
+        twist = self._twist_hat
+        a_task = self._a_task
+        a_task[:3] = self._P_tangent @ (kp * (self._p_ref_in_world - self._p_hat)
+                                        - kd * twist[:3]) - y * n
+        a_task[3:] = kp * pin.log3(self._R_ref_in_world @ self._R_hat.T) - kd * twist[3:]
+        q_m, v_m, jac = self._q_m, self._v_m, self._jac_hat
+        qdd_posture = self._kp_posture * (self._q0 - q_m) - self._kd_posture * v_m
+        rhs = a_task - self._drift_hat - jac @ qdd_posture
+        qdd = qdd_posture + jac.T @ np.linalg.solve(jac @ jac.T + self._damping_6, rhs)
+        tau = pin.rnea(self._model_hat, self._data_hat, q_m, v_m, qdd)
+        return tau + self._f_meas * (jac[:3].T @ n)

@@ -1,0 +1,71 @@
+"""The paper's 1-D contact plant (eq. 44 / 47): a mass ``m`` pressed on a surface, ``m xddot = u + f_c``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot_safety.config import ContactTrueConfig, ScenarioConfig
+from robot_safety.contact import ContactModel, HuntCrossley, KelvinVoigt
+from robot_safety.plants.base import AxisPlant, AxisState
+
+
+def make_contact_law(cfg: ContactTrueConfig) -> ContactModel:
+    """The TRUE contact law named by ``contact.true``."""
+    if cfg.law == "kelvin_voigt":
+        return KelvinVoigt(stiffness=cfg.k, damping=cfg.b)
+    return HuntCrossley(stiffness=cfg.k, damping=cfg.b, exponent=cfg.n)
+
+
+class PointMassPlant(AxisPlant):
+    """Mass on a surface along the penetration axis.
+
+    The TRUE force ``f_c(x, xdot)`` comes from the configured law (Kelvin-Voigt in case 1,
+    Hunt-Crossley in case 2); the robot's commanded force ``u`` acts directly on the mass.
+    Integrated with semi-implicit Euler in ``substeps`` sub-steps per control period.
+    """
+
+    def __init__(self, cfg: ScenarioConfig) -> None:
+        pm = cfg.point_mass
+        self.dt = cfg.sim.dt
+        self.mass = pm.mass
+        self._law = make_contact_law(cfg.contact.true)
+        self._x0, self._xdot0 = pm.x0, pm.xdot0
+        self._substeps = pm.substeps
+        self._noise = (pm.position_noise_std, pm.velocity_noise_std, pm.force_noise_std)
+        self._rng = np.random.default_rng(0)
+        self._x, self._xdot = self._x0, self._xdot0
+        self._meas = AxisState(0.0, 0.0, 0.0)
+        self._u = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start state, fresh noise stream."""
+        self._rng = rng
+        self._x, self._xdot = self._x0, self._xdot0
+        self._u = 0.0
+        self._measure()
+
+    def _measure(self) -> None:
+        sx, sv, sf = self._noise
+        f = self._law.force(self._x, self._xdot)
+        n = self._rng.standard_normal(3)
+        self._meas = AxisState(self._x + sx * n[0], self._xdot + sv * n[1], f + sf * n[2])
+
+    def measured(self) -> AxisState:
+        """Noisy penetration, rate and force."""
+        return self._meas
+
+    def true_state(self) -> AxisState:
+        """TRUE penetration, rate and force."""
+        return AxisState(self._x, self._xdot, self._law.force(self._x, self._xdot))
+
+    def step(self, u: float) -> None:
+        """Apply ``u`` [N] for one control period."""
+        self._u = u
+        h = self.dt / self._substeps
+        x, xdot = self._x, self._xdot
+        for _ in range(self._substeps):
+            xddot = (u + self._law.force(x, xdot)) / self.mass
+            xdot += h * xddot
+            x += h * xdot
+        self._x, self._xdot = x, xdot
+        self._measure()

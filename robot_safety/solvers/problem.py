@@ -1,0 +1,129 @@
+"""The safety filter's optimisation problem (RaCBF-QP, GPCBF-SOCP, GPRaCBF-SOCP) for a scalar input.
+
+Every filter of this package reduces, at one control step, to::
+
+    minimise    0.5 (u - u_nom)^2
+    subject to  a + b u - beta |R [1, u]|_2 >= 0          (one second-order cone; a QP if beta R = 0)
+                u_min <= u <= u_max
+
+"Build, then solve": :class:`ScalarSafetyProblem` holds the data (testable on its own), the
+backends in this package solve it and return a :class:`Solution`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ScalarSafetyProblem:
+    """One step's safety problem.
+
+    Attributes:
+        u_nom: nominal input [N].
+        a: constant part of the constraint.
+        b: input coefficient of the constraint.
+        beta: confidence scale of the cone term (0 for a QP).
+        R: 2x2 factor with ``sigma(u) = |R [1, u]|`` (zeros for a QP).
+        u_min: lower input bound.
+        u_max: upper input bound.
+    """
+
+    u_nom: float
+    a: float
+    b: float
+    u_min: float
+    u_max: float
+    beta: float = 0.0
+    R: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
+
+    @property
+    def is_qp(self) -> bool:
+        """True when the cone term vanishes."""
+        return self.beta == 0.0 or not np.any(self.R)
+
+    def constraint(self, u: float) -> float:
+        """Left side ``a + b u - beta |R [1, u]|`` (>= 0 is feasible)."""
+        cone = 0.0 if self.is_qp else self.beta * math.hypot(self.R[0, 0] + self.R[0, 1] * u,
+                                                            self.R[1, 0] + self.R[1, 1] * u)
+        return self.a + self.b * u - cone
+
+    def scale(self) -> float:
+        """A magnitude for relative feasibility tolerances."""
+        return 1.0 + abs(self.a) + abs(self.b) * max(abs(self.u_min), abs(self.u_max)) + (
+            0.0 if self.is_qp else self.beta * float(np.abs(self.R).sum())
+            * max(1.0, abs(self.u_min), abs(self.u_max)))
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Result of one solve.
+
+    Attributes:
+        u: the input to apply (the fallback input when infeasible); always finite.
+        feasible: whether the constraint holds at ``u`` (within tolerance).
+        constraint: ``a + b u - beta sigma`` at ``u``.
+        status: backend status text.
+        solver: backend name.
+        solve_time_s: wall time of the backend call [s].
+    """
+
+    u: float
+    feasible: bool
+    constraint: float
+    status: str
+    solver: str
+    solve_time_s: float = 0.0
+
+
+FEAS_TOL = 1e-7
+
+
+def fallback_input(p: ScalarSafetyProblem) -> float:
+    """The documented fallback for an infeasible step: the input in ``[u_min, u_max]`` that
+    maximises the constraint's left side (the 'most safe' input; concave, so unique).
+
+    For a QP the maximiser is a bound; for the SOCP a golden-section search on the concave
+    function (only reached on infeasible steps).
+    """
+    if p.is_qp:
+        return p.u_max if p.b > 0.0 else p.u_min
+    lo, hi = p.u_min, p.u_max
+    inv = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = hi - inv * (hi - lo), lo + inv * (hi - lo)
+    fc, fd = p.constraint(c), p.constraint(d)
+    for _ in range(100):
+        if fc > fd:
+            hi, d, fd = d, c, fc
+            c = hi - inv * (hi - lo)
+            fc = p.constraint(c)
+        else:
+            lo, c, fc = c, d, fd
+            d = lo + inv * (hi - lo)
+            fd = p.constraint(d)
+        if hi - lo < 1e-12 * (1.0 + abs(lo) + abs(hi)):
+            break
+    u = 0.5 * (lo + hi)
+    for end in (p.u_min, p.u_max):  # the maximiser may sit on a bound
+        if p.constraint(end) > p.constraint(u):
+            u = end
+    return u
+
+
+def finalize(p: ScalarSafetyProblem, u: float | None, status: str, solver: str,
+             solve_time_s: float) -> Solution:
+    """Check a backend's answer; replace a missing/non-finite/infeasible one by the fallback."""
+    tol = FEAS_TOL * p.scale()
+    if u is not None and math.isfinite(u):
+        u = min(max(u, p.u_min), p.u_max)
+        g = p.constraint(u)
+        if g >= -tol:
+            return Solution(u, True, g, status, solver, solve_time_s)
+    u_fb = fallback_input(p)
+    g_fb = p.constraint(u_fb)
+    feasible = g_fb >= -tol
+    return Solution(u_fb, feasible, g_fb, status if feasible else f"infeasible ({status})",
+                    solver, solve_time_s)

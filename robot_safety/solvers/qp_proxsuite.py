@@ -1,0 +1,49 @@
+"""proxsuite (ProxQP dense) backend for the QP filters (``beta R = 0``)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from robot_safety.errors import SolverUnavailableError
+from robot_safety.solvers.problem import ScalarSafetyProblem, Solution, finalize
+
+try:
+    import proxsuite
+except ImportError:  # pragma: no cover - dependency of the package
+    proxsuite = None
+
+
+class ProxsuiteQP:
+    """A persistent 1-variable ProxQP problem, re-used (``update``) step after step."""
+
+    name = "proxsuite"
+
+    def __init__(self) -> None:
+        if proxsuite is None:
+            raise SolverUnavailableError("proxsuite is not installed: pip install proxsuite")
+        self._qp = proxsuite.proxqp.dense.QP(1, 0, 2)
+        self._qp.settings.eps_abs = 1e-9
+        self._qp.settings.verbose = False
+        self._initialised = False
+        self._H = np.ones((1, 1))
+
+    def solve(self, p: ScalarSafetyProblem) -> Solution:
+        """Solve a QP instance; rejects a problem with a cone term."""
+        if not p.is_qp:
+            raise ValueError("proxsuite backend solves QPs only (this problem has a cone term)")
+        t0 = time.perf_counter()
+        g = np.array([-p.u_nom])
+        C = np.array([[p.b], [1.0]])
+        lo = np.array([-p.a, p.u_min])
+        hi = np.array([1e30, p.u_max])
+        if not self._initialised:
+            self._qp.init(self._H, g, None, None, C, lo, hi)
+            self._initialised = True
+        else:
+            self._qp.update(g=g, C=C, l=lo, u=hi)
+        self._qp.solve()
+        status = str(self._qp.results.info.status).split(".")[-1]
+        u = float(self._qp.results.x[0]) if "SOLVED" in status else None
+        return finalize(p, u, status, self.name, time.perf_counter() - t0)

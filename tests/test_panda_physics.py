@@ -1,0 +1,328 @@
+"""Physics of the Panda plant: task-space tracking, contact torques, static presses, validation."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from robot_safety.config import ModelErrorConfig, build_config
+from robot_safety.errors import ConfigError, ScenarioError
+from robot_safety.plants.panda import PandaPlant, perturbed_model
+from robot_safety.robot import load_panda_arm
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+ZERO_ERROR = {name: 0.0 for name in ModelErrorConfig.__dataclass_fields__}
+TILTED = [0.3, 0.0, 1.0]
+
+
+def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def make_plant(extra: dict[str, Any] | None = None, *, exact: bool = True) -> PandaPlant:
+    data: dict[str, Any] = {"plant": "panda"}
+    if exact:
+        data["panda"] = {"model_error": dict(ZERO_ERROR)}
+    plant = PandaPlant(build_config(_merge(data, extra or {})))
+    plant.reset(np.random.default_rng(1))
+    return plant
+
+
+@pytest.fixture(scope="module")
+def arm() -> tuple[pin.Model, pin.Data, int]:
+    panda = load_panda_arm()
+    return panda.model, panda.model.createData(), panda.frame_id("panda_hand_tcp")
+
+
+def tcp_pose(arm: tuple[pin.Model, pin.Data, int], q: np.ndarray) -> pin.SE3:
+    model, data, fid = arm
+    pin.framesForwardKinematics(model, data, q)
+    return data.oMf[fid].copy()
+
+
+def press(plant: PandaPlant, u: float, seconds: float) -> None:
+    for _ in range(round(seconds / plant.dt)):
+        plant.step(u)
+
+
+# ----------------------------------------------------------------------------- 1. free space
+
+
+def test_free_space_task_acceleration_is_exact(arm: tuple[pin.Model, pin.Data, int]) -> None:
+    model, data, fid = arm
+    cfg = build_config({"plant": "panda", "panda": {"model_error": ZERO_ERROR,
+                                                     "plane": {"gap": 0.1}}})
+    plant = PandaPlant(cfg)
+    plant.reset(np.random.default_rng(1))
+    kp, kd = cfg.panda.kp_pose, cfg.panda.kd_pose
+    n = plant.constants()["normal"]
+    p_tangent = np.eye(3) - np.outer(n, n)
+    start = tcp_pose(arm, plant.extras()["q"])
+    u = 4.0
+    y = u / plant.mass  # no contact, no force noise: f_meas = 0
+    normal_errors, task_errors = [], []
+    for _ in range(150):
+        before = plant.extras()
+        plant.step(u)
+        after = plant.extras()
+        qdd = (after["v"] - before["v"]) / plant.dt  # the ABA acceleration of the step
+        pin.forwardKinematics(model, data, before["q"], before["v"], qdd)
+        pin.updateFramePlacements(model, data)
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
+        twist = pin.getFrameVelocity(model, data, fid, LWA).vector
+        pose = data.oMf[fid]
+        # The commanded 6-D task acceleration, evaluated independently on the true state.
+        a_lin = -y * n + p_tangent @ (kp * (start.translation - pose.translation)
+                                      - kd * twist[:3])
+        a_ang = kp * pin.log3(start.rotation @ pose.rotation.T) - kd * twist[3:]
+        normal_errors.append(abs(-acc[:3] @ n - y) / y)
+        task_errors.append(np.linalg.norm(acc - np.concatenate([a_lin, a_ang])) / y)
+    assert max(normal_errors) < 1e-6
+    assert max(task_errors) < 1e-6
+    assert plant.true_state().x < 0.0 and plant.true_state().f == 0.0
+    # The other axes stay put while the TCP has moved ~2.2 cm along -n.
+    end = tcp_pose(arm, plant.extras()["q"])
+    dp = end.translation - start.translation
+    assert -dp @ n == pytest.approx(0.5 * y * 0.15**2, rel=0.02)
+    assert np.linalg.norm(dp - (dp @ n) * n) < 1e-5
+    assert np.linalg.norm(pin.log3(start.rotation.T @ end.rotation)) < 1e-6
+    # Exact model, no noise: the controller's view is the true one.
+    meas, true = plant.measured(), plant.true_state()
+    assert meas.x == pytest.approx(true.x, abs=1e-12)
+    assert meas.xdot == pytest.approx(true.xdot, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------- 2. wrench map
+
+
+def test_tcp_force_maps_to_jacobian_transpose(arm: tuple[pin.Model, pin.Data, int]) -> None:
+    model, data, fid = arm
+    plant = make_plant()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = pin.randomConfiguration(model)
+        force_in_world = rng.normal(size=3) * 10.0
+        tau = plant.joint_torques_from_tcp_force(q, force_in_world)
+        # Independent 1: LOCAL Jacobian with the force rotated into the TCP frame.
+        pin.computeJointJacobians(model, data, q)
+        jac_local = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+        rot = data.oMf[fid].rotation
+        np.testing.assert_allclose(tau, jac_local[:3].T @ (rot.T @ force_in_world),
+                                   atol=1e-10)
+        # Independent 2: virtual work tau . dq = F . dp (central differences of FK).
+        for j in range(model.nv):
+            dq = np.zeros(model.nv)
+            dq[j] = 1e-6
+            dp = (tcp_pose(arm, q + dq).translation - tcp_pose(arm, q - dq).translation) / 2
+            assert tau[j] * 1e-6 == pytest.approx(force_in_world @ dp, abs=1e-11)
+
+
+def test_plant_applies_contact_force_through_dynamics(
+        arm: tuple[pin.Model, pin.Data, int]) -> None:
+    model, data, fid = arm
+    plant = make_plant()
+    press(plant, 5.0, 0.3)
+    assert plant.true_state().f < -1.0  # in contact
+    n = plant.constants()["normal"]
+    for _ in range(3):
+        before, f_c = plant.extras(), plant.true_state().f
+        plant.step(5.0)
+        after = plant.extras()
+        pin.computeJointJacobians(model, data, before["q"])
+        jac_local = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+        force_in_tcp = data.oMf[fid].rotation.T @ (-f_c * n)
+        qdd = pin.aba(model, data, before["q"], before["v"],
+                      after["tau"] + jac_local[:3].T @ force_in_tcp)
+        np.testing.assert_allclose((after["v"] - before["v"]) / plant.dt, qdd,
+                                   rtol=1e-7, atol=1e-7)
+
+
+# ----------------------------------------------------------------------------- 3. static press
+
+# Damping chosen for a damping ratio ~0.5 at the equilibrium with m_d = 2 kg so the press
+# settles well within the simulated time: KV b = 2*0.5*sqrt(k m_d) = 45; HC (k = 1080,
+# n = 1.2, u = 6 N: x* = 13.2 mm, k_eff = n k x*^(n-1) = 545 N/m) needs b x*^n = b u / k
+# ~ 33 N s/m, i.e. b = 6000.
+PRESS_LAWS = {
+    "kelvin_voigt": {"law": "kelvin_voigt", "k": 1000.0, "b": 45.0, "n": 1.0},
+    "hunt_crossley": {"law": "hunt_crossley", "k": 1080.0, "b": 6000.0, "n": 1.2},
+}
+
+
+@pytest.mark.parametrize("law", list(PRESS_LAWS))
+def test_static_press_settles_at_commanded_force(law: str) -> None:
+    true = PRESS_LAWS[law]
+    plant = make_plant({"contact": {"true": true}})
+    u = 6.0
+    press(plant, u, 2.5)
+    state = plant.true_state()
+    # Equilibrium of m_d xddot = u + f_c: f_c = -u. The residual transient is
+    # u exp(-zeta omega t) < 1e-6 N at t = 2.5 s; the damped task solve leaks ~1e-7 relative.
+    assert state.f == pytest.approx(-u, abs=1e-4)
+    assert state.x == pytest.approx((u / true["k"]) ** (1.0 / true["n"]), rel=1e-4)
+    assert abs(state.xdot) < 1e-6
+    assert plant.counters() == {"torque_saturated_steps": 0, "velocity_limit_steps": 0}
+
+
+# ----------------------------------------------------------------------------- 4. model error
+
+
+def _pose_errors(plant: PandaPlant, arm: tuple[pin.Model, pin.Data, int], u: float,
+                 seconds: float) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """Peak tangential/rotational error of the held axes and the final (p_ref - p, log R)."""
+    n = plant.constants()["normal"]
+    start = tcp_pose(arm, plant.extras()["q"])
+    dp_max = drot_max = 0.0
+    for _ in range(round(seconds / plant.dt)):
+        plant.step(u)
+        pose = tcp_pose(arm, plant.extras()["q"])
+        e_p = start.translation - pose.translation
+        e_rot = pin.log3(start.rotation @ pose.rotation.T)
+        dp_max = max(dp_max, float(np.linalg.norm(e_p - (e_p @ n) * n)))
+        drot_max = max(drot_max, float(np.linalg.norm(e_rot)))
+    return dp_max, drot_max, e_p - (e_p @ n) * n, e_rot
+
+
+def test_model_error_gives_bounded_pose_error(arm: tuple[pin.Model, pin.Data, int]) -> None:
+    # Default model error: inertial errors, unmodelled friction and sensor noise.
+    plant = make_plant({"contact": {"true": PRESS_LAWS["kelvin_voigt"]}}, exact=False)
+    dp_max, drot_max, _, _ = _pose_errors(plant, arm, 6.0, 1.5)
+    # Observed ~2.2 mm / 11 mrad peak (static part ~1.3 mm / 5.5 mrad, see the next test, plus
+    # the friction-driven impact transient); bound: about twice that.
+    assert 1e-4 < dp_max < 5e-3
+    assert 1e-3 < drot_max < 2.5e-2
+    assert plant.counters()["torque_saturated_steps"] == 0
+
+
+def test_model_error_static_pose_error_matches_gravity_mismatch(
+        arm: tuple[pin.Model, pin.Data, int]) -> None:
+    # At rest the inner loop realises qdd_cmd = M_hat^-1 (g - g_hat), so the 6-D task PD settles
+    # where its acceleration equals da = J M_hat^-1 (g - g_hat): e = da / kp on the 5 held axes
+    # and y = -n . da on the normal, i.e. f_c = -u - m_d n . da. Friction off (its smoothed
+    # Coulomb term makes the approach a slow creep); inertial errors and noise on.
+    no_friction = {"viscous_friction": 0.0, "coulomb_friction": 0.0}
+    cfg = build_config({"plant": "panda", "contact": {"true": PRESS_LAWS["kelvin_voigt"]},
+                        "panda": {"model_error": no_friction}})
+    plant = PandaPlant(cfg)
+    plant.reset(np.random.default_rng(2))
+    u, kp = 6.0, cfg.panda.kp_pose
+    _, _, e_p_tangent, e_rot = _pose_errors(plant, arm, u, 1.5)
+    model, data, fid = arm
+    model_hat = perturbed_model(model, cfg.panda.model_error,
+                                np.random.default_rng(cfg.panda.model_error_seed))
+    data_hat = model_hat.createData()
+    q = plant.extras()["q"]
+    g_err = (pin.computeGeneralizedGravity(model, data, q)
+             - pin.computeGeneralizedGravity(model_hat, data_hat, q))
+    m_hat = pin.crba(model_hat, data_hat, q)
+    m_hat = np.triu(m_hat) + np.triu(m_hat, 1).T
+    pin.computeJointJacobians(model, data, q)
+    da = pin.getFrameJacobian(model, data, fid, LWA) @ np.linalg.solve(m_hat, g_err)
+    n = plant.constants()["normal"]
+    e_p_predicted = (da[:3] - (da[:3] @ n) * n) / kp
+    assert np.linalg.norm(e_p_predicted) > 1e-4  # the error is real, not numerical
+    np.testing.assert_allclose(e_p_tangent, e_p_predicted,
+                               atol=0.02 * np.linalg.norm(e_p_predicted))
+    np.testing.assert_allclose(e_rot, da[3:] / kp, atol=0.02 * np.linalg.norm(da[3:] / kp))
+    # Force: 0.02 N sensor noise enters y directly; 0.02 N tolerance.
+    assert plant.true_state().f == pytest.approx(-u - plant.mass * (n @ da[:3]), abs=0.02)
+
+
+def test_zero_model_error_is_exact_and_default_is_physical() -> None:
+    model = load_panda_arm().model
+    exact = perturbed_model(model, ModelErrorConfig(**ZERO_ERROR), np.random.default_rng(7))
+    wrong = perturbed_model(model, ModelErrorConfig(), np.random.default_rng(7))
+    for i in range(1, model.njoints):
+        ref, same, other = model.inertias[i], exact.inertias[i], wrong.inertias[i]
+        assert same.mass == ref.mass
+        np.testing.assert_array_equal(same.lever, ref.lever)
+        np.testing.assert_array_equal(same.inertia, ref.inertia)
+        assert other.mass > 0.0 and other.mass != ref.mass
+        np.testing.assert_array_equal(other.inertia, other.inertia.T)
+        assert np.linalg.eigvalsh(other.inertia).min() > 0.0
+    assert model.inertias[1].mass == load_panda_arm().model.inertias[1].mass  # not mutated
+
+
+# ----------------------------------------------------------------------------- 5. tilted plane
+
+
+def test_tilted_plane_presses_along_its_normal(arm: tuple[pin.Model, pin.Data, int]) -> None:
+    true = PRESS_LAWS["kelvin_voigt"]
+    plant = make_plant({"contact": {"true": true}, "panda": {"plane": {"normal": TILTED}}})
+    n = plant.constants()["normal"]
+    np.testing.assert_allclose(n, np.array(TILTED) / np.linalg.norm(TILTED))
+    start = tcp_pose(arm, plant.extras()["q"])
+    u = 6.0
+    press(plant, u, 2.5)
+    assert plant.true_state().f == pytest.approx(-u, abs=1e-4)
+    # Recover the world force on the TCP from the arm's own dynamics over one step:
+    # tau_ext = RNEA(q, v, qdd) - tau = J_lin^T F (no friction), solved for F by least squares.
+    model, data, fid = arm
+    before = plant.extras()
+    plant.step(u)
+    after = plant.extras()
+    qdd = (after["v"] - before["v"]) / plant.dt
+    tau_ext = pin.rnea(model, data, before["q"], before["v"], qdd) - after["tau"]
+    pin.computeJointJacobians(model, data, before["q"])
+    jac_lin = pin.getFrameJacobian(model, data, fid, LWA)[:3]
+    force, *_ = np.linalg.lstsq(jac_lin.T, tau_ext, rcond=None)
+    np.testing.assert_allclose(jac_lin.T @ force, tau_ext, atol=1e-8)  # a pure TCP force
+    assert np.linalg.norm(np.cross(force, n)) < 1e-6 * u
+    assert force @ n == pytest.approx(u, abs=1e-4)
+    assert abs(force[0]) > 1.0  # the tilt is real: not the vertical force of a flat plane
+    np.testing.assert_allclose(plant.contact_force_in_world(), force, atol=1e-6)
+    # The TCP moved along -n by gap + x*, not vertically.
+    dp = tcp_pose(arm, before["q"]).translation - start.translation
+    np.testing.assert_allclose(dp, -(0.002 + u / true["k"]) * n, atol=1e-6)
+
+
+# ----------------------------------------------------------------------------- 6. validation
+
+
+def test_unknown_frame_is_config_error() -> None:
+    with pytest.raises(ConfigError, match=r"panda\.frame.*panda_hand_tcpp"):
+        PandaPlant(build_config({"plant": "panda", "panda": {"frame": "panda_hand_tcpp"}}))
+
+
+def test_start_in_surface_is_scenario_error() -> None:
+    cfg = build_config({"plant": "panda", "panda": {"plane": {"point": [0.0, 0.0, 0.01]}}})
+    with pytest.raises(ScenarioError, match=r"8\.000 mm.*panda\.plane\.gap.*panda\.plane\.point"):
+        PandaPlant(cfg)
+
+
+def test_start_posture_outside_limits_is_config_error() -> None:
+    q0 = [0.0, 0.2, 0.0, 0.5, 0.0, 2.4, 0.785]  # joint 4 upper limit is -0.0698 rad
+    with pytest.raises(ConfigError, match=r"panda\.q0\[3\]"):
+        PandaPlant(build_config({"plant": "panda", "panda": {"q0": q0}}))
+
+
+# ----------------------------------------------------------------------------- bookkeeping
+
+
+def test_reset_replays_the_same_episode() -> None:
+    plant = make_plant(exact=False)
+    runs = []
+    for _ in range(2):
+        plant.reset(np.random.default_rng(11))
+        press(plant, 6.0, 0.2)  # contact starts at ~37 ms
+        runs.append((plant.measured(), plant.extras()["q"]))
+    assert runs[0][0] == runs[1][0]
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+def test_torque_saturation_is_counted_and_clipped() -> None:
+    plant = make_plant({"panda": {"plane": {"gap": 0.1}}})
+    plant.step(2000.0)  # 1000 m/s^2 along -n: far beyond the effort limits
+    tau_max = load_panda_arm().model.effortLimit
+    assert plant.counters()["torque_saturated_steps"] == 1
+    assert np.all(np.abs(plant.extras()["tau"]) <= tau_max)
+    assert np.any(np.isclose(np.abs(plant.extras()["tau"]), tau_max))

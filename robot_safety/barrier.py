@@ -1,9 +1,9 @@
-"""Contact-force barrier on the penetration axis and its Lie derivatives (paper eqs. 2, 3, 44, 45).
+"""Contact-force barrier on the penetration axis and its Lie derivatives (eqs. 2, 3, 44, 45).
 
 Axis model (eq. 44), state ``s = [x, xdot]``, parameters ``theta = [k, b]``, regressor
 ``phi(s) = [x, xdot]``::
 
-    sdot = f(s) + F(s) theta + g u,   f = [xdot, 0],   F = -(1/m) [[0, 0], [x, xdot]],   g = [0, 1/m]
+    sdot = f(s) + F(s) theta + g u,  f = [xdot, 0],  F = -(1/m) [[0, 0], [x, xdot]],  g = [0, 1/m]
 
 Barrier ``h`` on the contact force (safe: ``f_c >= f_limit``, eq. 45), in one of two forms:
 

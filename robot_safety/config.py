@@ -9,13 +9,14 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import tomllib
 import types
 import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+import tomllib
 
 from robot_safety.errors import ConfigError
 
@@ -84,16 +85,16 @@ class PointMassConfig:
 class ProfileConfig:
     """Desired force ``f_d(t)``: piecewise-linear through (times, forces), plus a sinusoid."""
 
-    times: list[float] = _f([0.0, 1.0, 3.0, 5.0, 6.0, 10.0], doc="knot times [s]")
-    forces: list[float] = _f([-1.0, -12.0, -12.0, -5.0, -5.0, -5.0], doc="knot forces [N]")
-    sine_amplitude: float = _f(0.0, doc="sinusoid amplitude added after sine_start [N]", ge=0.0)
-    sine_frequency: float = _f(0.5, doc="sinusoid frequency [Hz]", ge=0.0)
-    sine_start: float = _f(6.0, doc="sinusoid start time [s]", ge=0.0)
+    times: list[float] = _f([0.0, 1.0, 3.0, 4.0, 10.0], doc="knot times [s]")
+    forces: list[float] = _f([-1.0, -12.0, -12.0, -6.5, -6.5], doc="knot forces [N]")
+    sine_amplitude: float = _f(3.0, doc="sinusoid amplitude added after sine_start [N]", ge=0.0)
+    sine_frequency: float = _f(0.4, doc="sinusoid frequency [Hz]", ge=0.0)
+    sine_start: float = _f(5.0, doc="sinusoid start time [s]", ge=0.0)
 
 
 @dataclass(frozen=True)
 class NominalConfig:
-    """Nominal force controller: ``u = -f_d + kp (f_meas - f_d) + ki int(f_meas - f_d) - kd xdot``."""
+    """Nominal force controller: ``u = -f_d + kp e + ki int(e) - kd xdot``, ``e = f_meas - f_d``."""
 
     kp: float = _f(2.0, doc="proportional gain [-]", ge=0.0)
     ki: float = _f(10.0, doc="integral gain [1/s]", ge=0.0)
@@ -341,7 +342,7 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
                 f"unknown key '{prefix}{key}'{extra} (allowed here: {', '.join(fields)})"
             )
     kwargs: dict[str, Any] = {}
-    for name, fld in fields.items():
+    for name in fields:
         if name not in data:
             continue
         tp = hints[name]
@@ -351,7 +352,7 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
         else:
             kwargs[name] = _coerce(data[name], tp, path)
     obj = cls(**kwargs)
-    for name, fld in fields.items():
+    for name, fld in fields.items():  # noqa: B007 - fld used below
         if not dataclasses.is_dataclass(hints[name]):
             _validate(getattr(obj, name), fld.metadata, f"{prefix}{name}")
     return obj

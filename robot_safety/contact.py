@@ -1,4 +1,4 @@
-"""Contact laws along the penetration axis: Kelvin-Voigt (paper eq. 42/43) and Hunt-Crossley (eq. 46).
+"""Contact laws along the penetration axis: Kelvin-Voigt (eqs. 42, 43) and Hunt-Crossley (eq. 46).
 
 Sign convention (DESIGN §2): penetration ``x > 0`` is contact; the force ``f_c`` of the surface
 on the robot is negative when pressing, zero out of contact, and never positive (a surface

@@ -27,4 +27,4 @@ class SolverUnavailableError(RobotSafetyError, ImportError):
 
 
 class GammaConditionError(ConfigError):
-    """The RaCBF adaptation gain violates condition (27): lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)."""
+    """The RaCBF gain violates condition (27): lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)."""

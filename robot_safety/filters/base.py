@@ -12,7 +12,6 @@ Adding a filter needs a subclass, not a change to the simulation loop.
 from __future__ import annotations
 
 import time
-from abc import ABC
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,8 +57,8 @@ class StepRecord:
     f_true: float
 
 
-class SafetyFilter(ABC):
-    """Base class: pass-through plus the hooks the simulation loop calls.
+class SafetyFilter:
+    """Base class: pass-through (the ``none`` filter) plus the hooks the simulation loop calls.
 
     Attributes:
         name: registry name.

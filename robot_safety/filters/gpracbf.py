@@ -1,4 +1,4 @@
-"""GPRaCBF (the paper's method): RaCBF plus the GP on the residual ``Delta``, eq. (24)/(25), SOCP."""
+"""GPRaCBF (the paper's method): RaCBF plus a GP on the residual ``Delta``, eqs. (24)-(25), SOCP."""
 
 from __future__ import annotations
 

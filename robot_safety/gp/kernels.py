@@ -32,7 +32,9 @@ class SquaredExponential:
 
 
 class ADPKernel:
-    """ADP compound kernel for a scalar input (``m = 1``), eq. (16)::
+    """ADP compound kernel for a scalar input (``m = 1``), eq. (16).
+
+    ::
 
         k_c((s, u), (s', u')) = y^T diag(k_1(s, s'), k_2(s, s')) y' = k_1(s, s') + u u' k_2(s, s')
 
@@ -45,7 +47,7 @@ class ADPKernel:
 
     def gram(self, s: np.ndarray, u: np.ndarray, s2: np.ndarray | None = None,
              u2: np.ndarray | None = None) -> np.ndarray:
-        """Compound Gram matrix ``K_c``, shape (n, p) (``(n, n)`` when the second set is omitted)."""
+        """Compound Gram matrix ``K_c``, shape (n, p); (n, n) without a second set."""
         if s2 is None:
             s2, u2 = s, u
         assert u2 is not None

@@ -4,7 +4,7 @@ With the ADP kernel the posterior at a query state ``s*`` is affine in ``y = [1,
 mean and a quadratic form for the variance::
 
     mu(u) = m^T y,          m = k_*Y (K_c + sigma_n^2 I)^-1 z                       (17)
-    sigma^2(u) = y^T S y,   S = diag(k_1(s*,s*), k_2(s*,s*)) - k_*Y (K_c + sigma_n^2 I)^-1 k_*Y^T (18)
+    sigma^2(u) = y^T S y,   S = diag(k_1(s*,s*), k_2(s*,s*)) - k_*Y (K_c + s_n^2 I)^-1 k_*Y^T (18)
 
 where ``k_*Y`` (2, N) stacks ``k_1(s*, X)`` and ``k_2(s*, X) * U``. The 2x2 ``S`` is returned as
 an upper-triangular ``R`` with ``R^T R = S``, so ``sigma(u) = |R y|_2`` and the GP chance

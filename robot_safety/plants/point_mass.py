@@ -1,4 +1,4 @@
-"""The paper's 1-D contact plant (eq. 44 / 47): a mass ``m`` pressed on a surface, ``m xddot = u + f_c``."""
+"""The paper's 1-D contact plant (eqs. 44, 47): a pressed mass, ``m xddot = u + f_c``."""
 
 from __future__ import annotations
 

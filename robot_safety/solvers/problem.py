@@ -3,7 +3,7 @@
 Every filter of this package reduces, at one control step, to::
 
     minimise    0.5 (u - u_nom)^2
-    subject to  a + b u - beta |R [1, u]|_2 >= 0          (one second-order cone; a QP if beta R = 0)
+    subject to  a + b u - beta |R [1, u]|_2 >= 0    (one second-order cone; a QP if beta R = 0)
                 u_min <= u <= u_max
 
 "Build, then solve": :class:`ScalarSafetyProblem` holds the data (testable on its own), the
@@ -83,8 +83,10 @@ FEAS_TOL = 1e-7
 
 
 def fallback_input(p: ScalarSafetyProblem) -> float:
-    """The documented fallback for an infeasible step: the input in ``[u_min, u_max]`` that
-    maximises the constraint's left side (the 'most safe' input; concave, so unique).
+    """The documented fallback for an infeasible step: the most-safe input.
+
+    It is the input in ``[u_min, u_max]`` that maximises the constraint's left side (concave,
+    so the maximiser is unique).
 
     For a QP the maximiser is a bound; for the SOCP a golden-section search on the concave
     function (only reached on infeasible steps).

@@ -26,6 +26,9 @@ class ProxsuiteQP:
         self._qp = proxsuite.proxqp.dense.QP(1, 0, 2)
         self._qp.settings.eps_abs = 1e-9
         self._qp.settings.verbose = False
+        # bounded effort: an infeasible step (handled by the documented fallback) must not spin
+        self._qp.settings.max_iter = 200
+        self._qp.settings.max_iter_in = 200
         self._initialised = False
         self._H = np.ones((1, 1))
 

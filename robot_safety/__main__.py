@@ -1,0 +1,7 @@
+"""``python -m robot_safety`` runs the CLI."""
+
+import sys
+
+from robot_safety.cli import main
+
+sys.exit(main())

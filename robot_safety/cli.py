@@ -1,0 +1,179 @@
+"""Command line: ``robot-safety run | compare | replay | list | bench`` (DESIGN §5).
+
+Exit codes: 0 success, 2 bad input (config, CLI argument, file), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import logging
+import sys
+import traceback
+from pathlib import Path
+
+from robot_safety.config import FILTER_NAMES, bundled_configs, load_config
+from robot_safety.errors import RobotSafetyError
+
+DEFAULT_CONFIG = "panda_case2"
+DEFAULT_FILTER = "gpracbf"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"robot-safety: error: {message} (see 'robot-safety --help')\n")
+
+
+def _filters_arg(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("empty filter list")
+    for n in names:
+        _filter_arg(n)
+    return names
+
+
+def _filter_arg(name: str) -> str:
+    if name not in FILTER_NAMES:
+        hint = difflib.get_close_matches(name, FILTER_NAMES, n=1)
+        extra = f" — did you mean '{hint[0]}'?" if hint else ""
+        raise argparse.ArgumentTypeError(
+            f"unknown filter '{name}'{extra} (allowed: {', '.join(FILTER_NAMES)})")
+    return name
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser."""
+    p = _Parser(prog="robot-safety", description="Force-control safety filters for robots in "
+                "contact (CBF, aCBF, RaCBF, GPCBF, GPRaCBF).")
+    p.add_argument("-v", "--verbose", action="store_true", help="log details")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def scenario_args(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("config", nargs="?", default=DEFAULT_CONFIG,
+                        help=f"bundled config name or TOML path (default {DEFAULT_CONFIG})")
+        sp.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<time>)")
+        sp.add_argument("--seed", type=int, help="noise seed (default: the config's)")
+        sp.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="override a config key, e.g. contact.true.n=1.5")
+
+    run = sub.add_parser("run", help="run one filter on a scenario")
+    scenario_args(run)
+    run.add_argument("--filter", type=_filter_arg, default=DEFAULT_FILTER,
+                     help=f"one of {', '.join(FILTER_NAMES)} (default {DEFAULT_FILTER})")
+    cmp_ = sub.add_parser("compare", help="run several filters on a scenario side by side")
+    scenario_args(cmp_)
+    cmp_.add_argument("--filters", type=_filters_arg, help="comma-separated (default: the "
+                      "config's list, all six)")
+    rep = sub.add_parser("replay", help="turn an arm trajectory.npz into a self-contained "
+                         "HTML page")
+    rep.add_argument("trajectory", type=Path)
+    rep.add_argument("--out", type=Path, help="output HTML (default: replay.html beside it)")
+    rep.add_argument("--fps", type=float, default=50.0, help="playback frame rate")
+    sub.add_parser("list", help="bundled configs and filters")
+    bench = sub.add_parser("bench", help="filter and closed-loop timing benchmark")
+    bench.add_argument("--points", type=int, default=300, help="GP data points")
+    bench.add_argument("--steps", type=int, default=2000, help="timed steps per case")
+    bench.add_argument("--arm", action="store_true", help="also time the closed loop on the arm")
+    return p
+
+
+def _progress(line: str) -> None:
+    print(f"  {line}", file=sys.stderr, flush=True)
+
+
+def _table(summary: dict) -> str:
+    cols = [("filter", 8), ("viol", 6), ("max_viol_N", 10), ("min_margin_N", 12),
+            ("constr_margin_N", 15), ("rmse_N", 7), ("infeas", 6), ("episodes", 8),
+            ("gp_sigma", 8), ("filter_us", 9)]
+    lines = ["  ".join(f"{c:>{w}}" for c, w in cols)]
+    for name, e in summary["filters"].items():
+        def num(v: object, fmt: str) -> str:
+            return "-" if v is None else format(v, fmt)
+        row = [name, str(e["violations"]), num(e["max_violation_N"], ".3f"),
+               num(e["min_margin_N"], ".3f"), num(e["constrained_mean_margin_N"], ".3f"),
+               num(e["force_rmse_N"], ".3f"), str(e["infeasible_steps"]), str(e["episodes"]),
+               num(e.get("gp_sigma_mean"), ".3f"), num(e["filter_time_us"]["median"], ".1f")]
+        lines.append("  ".join(f"{v:>{w}}" for v, (_, w) in zip(row, cols, strict=True)))
+    return "\n".join(lines)
+
+
+def _cmd_list() -> int:
+    print("bundled configs:")
+    for name, path in bundled_configs().items():
+        first = path.read_text(encoding="utf-8").splitlines()[0].lstrip("# ").strip()
+        print(f"  {name:<14} {first}")
+    print("filters:")
+    for name in FILTER_NAMES:
+        print(f"  {name}")
+    return 0
+
+
+def _cmd_scenario(args: argparse.Namespace) -> int:
+    from robot_safety.runner import default_out_dir, run_scenario
+
+    cfg = load_config(args.config, args.overrides)
+    if args.command == "run":
+        filters = [args.filter]
+    else:
+        filters = args.filters or list(cfg.filters)
+    out = args.out or default_out_dir(cfg)
+    print(f"{cfg.scenario} ({cfg.plant}, barrier={cfg.filter.barrier}): "
+          f"{', '.join(filters)} -> {out}", flush=True)
+    summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress)
+    print(_table(summary))
+    print(f"wrote {out / 'summary.json'}")
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from robot_safety.replay import load_replay_trajectory, write_replay
+
+    traj = load_replay_trajectory(args.trajectory)
+    out = args.out or args.trajectory.with_name("replay.html")
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise RobotSafetyError(f"--out '{out}': the replay is an HTML page; give a .html path")
+    name = str(traj.get("filter", "trajectory"))
+    path = write_replay({name: traj}, out, fps=args.fps, title=str(args.trajectory))
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from robot_safety.bench import format_bench, run_bench
+
+    print(format_bench(run_bench(points=args.points, steps=args.steps, arm=args.arm)))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        if args.command == "list":
+            return _cmd_list()
+        if args.command in ("run", "compare"):
+            return _cmd_scenario(args)
+        if args.command == "replay":
+            return _cmd_replay(args)
+        if args.command == "bench":
+            return _cmd_bench(args)
+    except RobotSafetyError as exc:
+        print(f"robot-safety: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("robot-safety: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # internal error: keep the traceback for a bug report
+        traceback.print_exc()
+        print(f"robot-safety: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

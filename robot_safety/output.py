@@ -1,0 +1,83 @@
+"""Writing run outputs: ``summary.json`` and ``<filter>/trajectory.npz`` (DESIGN §5), atomically."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robot_safety.config import ScenarioConfig
+from robot_safety.sim import RunResult
+
+ADAPTIVE = {"acbf", "racbf", "gpracbf"}
+GP_FILTERS = {"gpcbf", "gpracbf"}
+
+
+def _atomic_write(path: Path, write: Any, suffix: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    """Write JSON atomically (NaN/inf become null: the file is always valid JSON)."""
+    text = json.dumps(_jsonable(data), indent=2, allow_nan=False) + "\n"
+
+    def write(tmp: str) -> None:
+        Path(tmp).write_text(text, encoding="utf-8")
+
+    _atomic_write(path, write, ".json")
+
+
+def trajectory_arrays(run: RunResult, cfg: ScenarioConfig) -> dict[str, np.ndarray]:
+    """The arrays of ``trajectory.npz`` for a run's reported episode."""
+    traj = dict(run.final.trajectory)
+    if run.filter_name not in ADAPTIVE:
+        traj.pop("theta_hat", None)
+    if run.filter_name not in GP_FILTERS:
+        traj.pop("gp_mu", None)
+        traj.pop("gp_sigma", None)
+    traj.update(run.constants)
+    traj["f_limit"] = np.array(cfg.f_limit)
+    traj["filter"] = np.array(run.filter_name)
+    traj["scenario"] = np.array(cfg.scenario)
+    traj["plant"] = np.array(cfg.plant)
+    return traj
+
+
+def write_trajectory(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``trajectory.npz`` atomically."""
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    _atomic_write(path, write, ".npz")

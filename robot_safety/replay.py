@@ -1,0 +1,703 @@
+"""Self-contained HTML replay of Panda contact trajectories in meshcat's viewer (``replay.html``).
+
+The page is meshcat's own viewer (its ``main.min.js`` inlined) followed by the scene as meshcat
+command messages (``set_object``, ``set_transform``, ``set_property``, ``set_animation``), each
+msgpack-encoded and base64-embedded, i.e. the bytes a meshcat server would store and replay to a
+browser. No server, port, subprocess or network is involved: the file opens in any browser.
+
+Scene, per trajectory (world frame, z up, metres):
+
+- the Panda's visual meshes, animated from the TRUE joint positions ``q`` by
+  :func:`pinocchio.forwardKinematics` and :func:`pinocchio.updateGeometryPlacements`;
+- the contact surface: a thin patch whose top face lies on the plane through ``plane_point``
+  with outward unit normal ``normal``, centred under the TCP path;
+- the TCP path (a line, drawn over the surface so the few millimetres of penetration do not
+  hide it);
+- the contact force on the tool, an arrow from the TCP along ``+normal`` (``f_c < 0`` when
+  pressing, so the force vector ``f_c * (-normal)`` points out of the surface), of length
+  :data:`ARROW_M_PER_N` per newton, hidden out of contact, drawn over the arm so the fingers do
+  not hide it. Its colour is the safety margin ``f_c - f_limit``: green above
+  :data:`NEAR_MARGIN_N`, amber in ``[0, NEAR_MARGIN_N]``, red below 0 (limit violated). Three
+  pre-coloured arrows swap visibility over time: meshcat's animation drives node properties
+  (position, quaternion, scale, visible), not material colours;
+- a label (trajectory name, minimum margin) on a backing plate in the colour of the worst state.
+
+Several trajectories are placed side by side, :data:`COMPARE_SPACING_M` apart along world ``y``
+in the order given (left to right from the default camera). Every arm uses the same meshes: each
+mesh file is embedded once and later arms clone the loaded object in the page.
+
+meshcat 0.3.2's camera looks at, and orbits about, the page's origin; the scene-tree node
+``replay`` (and meshcat's grid and axes) is shifted so that this origin is the middle of the arms.
+
+Playback runs in real time (frames down-sampled to ``fps``) with meshcat's controls ("Open
+Controls" → Animations: play, pause, reset, time). Opening the page with ``#t=<seconds>``
+appended to its address pauses the replay at that time.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import logging
+import math
+import re
+import uuid
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+import umsgpack
+from meshcat.animation import Animation, AnimationClip, AnimationTrack
+from meshcat.commands import SetAnimation, SetObject, SetProperty, SetTransform
+from meshcat.path import Path as MeshcatPath
+
+from robot_safety.errors import InputError
+from robot_safety.robot import load_panda_arm
+
+logger = logging.getLogger(__name__)
+
+ARROW_M_PER_N = 0.01  # [m/N] force arrow length per newton of |f_c|
+NEAR_MARGIN_N = 1.0  # [N] margin at or below which the arrow turns amber
+COMPARE_SPACING_M = 0.6  # [m] distance between neighbouring arms along world y
+CONTACT_EPS_N = 1e-9  # [N] |f_c| above which the arrow is shown
+
+STATE_NAMES: tuple[str, ...] = ("safe", "near", "violated")
+STATE_COLORS: tuple[int, ...] = (0x22C55E, 0xF59E0B, 0xEF4444)  # green, amber, red
+
+ARM_KEYS: tuple[str, ...] = ("q", "p_tcp", "normal")
+_REQUIRED_KEYS: tuple[str, ...] = ("t", "f_true")
+
+_VIEWER_JS = Path(mg.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
+_ROOT = "/meshcat/replay"
+_SURFACE_THICKNESS_M = 0.01  # [m]
+_SURFACE_MIN_HALF_M = 0.15  # [m] smallest half side of the surface patch
+_SURFACE_BORDER_M = 0.08  # [m] patch border around the TCP path
+_SHAFT_RADIUS_M = 0.006  # [m]
+_HEAD_RADIUS_M = 0.015  # [m]
+_HEAD_LENGTH_M = 0.025  # [m] cone length of an arrow longer than twice this
+_TINY_SCALE = 1e-4  # scale of a hidden arrow part (a zero scale gives singular matrices)
+_LABEL_HEIGHT_M = 0.85  # [m] label height above the arm's base
+_LABEL_WIDTH_M = 0.36  # [m] (text heights scale with it)
+# From the look-at point towards the camera: one arm seen from the front right; a comparison
+# more from the front, so that the row of arms reads left to right.
+_CAMERA_DIRECTION_ONE = np.array([1.0, -0.8, 0.55])
+_CAMERA_DIRECTION_ROW = np.array([1.0, -0.3, 0.45])
+_CAMERA_DISTANCE_M = 1.1  # [m] for one arm; grows with the width of a comparison
+
+
+# ----------------------------------------------------------------------------------- loading
+
+
+def load_replay_trajectory(path: str | Path) -> dict[str, np.ndarray]:
+    """Load a ``trajectory.npz`` of the Panda plant and check it can be replayed.
+
+    Args:
+        path: an ``.npz`` archive with at least ``t`` (N,), ``q`` (N, 7), ``p_tcp`` (N, 3),
+            ``f_true`` (N,), ``normal`` (3,) and ``margin`` (N,) or ``f_limit`` (scalar);
+            ``plane_point`` (3,) is optional (see :func:`validate_replay_trajectory`).
+
+    Returns:
+        The arrays of :func:`validate_replay_trajectory`.
+
+    Raises:
+        InputError: the file is missing, not a readable npz archive, lacks the arm's keys (a
+            point_mass trajectory has no joints) or holds arrays of the wrong shape.
+    """
+    path = Path(path)
+    if not path.is_file():
+        what = "is a directory, not a file" if path.is_dir() else "does not exist"
+        raise InputError(f"replay trajectory '{path}' {what}")
+    try:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, Mapping):  # an NpzFile is a Mapping, a .npy gives an array
+            raise InputError(f"replay trajectory '{path}' holds a single array, not an .npz "
+                             f"archive of named arrays")
+        with loaded as archive:
+            arrays = {name: np.asarray(archive[name]) for name in archive.files}
+    except InputError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise InputError(f"replay trajectory '{path}' is not a readable .npz archive "
+                         f"({type(exc).__name__}: {_one_line(exc)})") from exc
+    return validate_replay_trajectory(arrays, source=str(path))
+
+
+def validate_replay_trajectory(data: Mapping[str, Any], *,
+                               source: str = "trajectory") -> dict[str, np.ndarray]:
+    """Check the arrays a replay needs and complete the derivable ones.
+
+    Args:
+        data: named arrays as in ``<filter>/trajectory.npz`` (extra keys are ignored).
+        source: name of the trajectory in error messages.
+
+    Returns:
+        A new dict with float arrays ``t`` (N,) [s], ``q`` (N, 7) [rad], ``p_tcp`` (N, 3) [m],
+        ``f_true`` (N,) [N], ``margin`` (N,) [N], ``normal`` (3,) (unit), ``plane_point`` (3,)
+        [m] and 0-d ``f_limit`` [N]. A missing ``margin`` is ``f_true - f_limit``, a missing
+        ``f_limit`` is the median of ``f_true - margin``, a missing ``plane_point`` is the TCP
+        at the first contact sample (or, without contact, 5 cm beyond the path's deepest point
+        along ``-normal``).
+
+    Raises:
+        InputError: a key is missing, an array has the wrong shape, or a value is not finite.
+    """
+    missing_arm = [k for k in ARM_KEYS if k not in data]
+    if missing_arm:
+        raise InputError(f"{source}: missing arm key(s) {_names(missing_arm)} — a replay needs "
+                         f"the panda plant's joint trajectory (a point_mass trajectory has no "
+                         f"arm joints)")
+    missing = [k for k in _REQUIRED_KEYS if k not in data]
+    if "margin" not in data and "f_limit" not in data:
+        missing.append("margin' or 'f_limit")
+    if missing:
+        raise InputError(f"{source}: missing key(s) {_names(missing)}")
+
+    arrays = {k: _float_array(data[k], k, source) for k in (*_REQUIRED_KEYS, *ARM_KEYS)}
+    t = arrays["t"]
+    if t.ndim != 1 or t.size == 0:
+        raise InputError(f"{source}: 't' has shape {t.shape}, expected (N,) with N >= 1")
+    n = t.size
+    for key, shape in {"f_true": ("N",), "q": ("N", 7), "p_tcp": ("N", 3),
+                       "normal": (3,)}.items():
+        _check_shape(arrays[key], key, shape, source, n)
+    if n > 1 and np.any(np.diff(t) < 0):
+        raise InputError(f"{source}: 't' is not non-decreasing")
+    norm = float(np.linalg.norm(arrays["normal"]))
+    if norm < 1e-9:
+        raise InputError(f"{source}: 'normal' is the zero vector, expected the plane's outward "
+                         f"unit normal")
+    normal = arrays["normal"] / norm
+    f_true = arrays["f_true"]
+
+    margin: np.ndarray | None = None
+    if "margin" in data:
+        margin = _float_array(data["margin"], "margin", source)
+        _check_shape(margin, "margin", ("N",), source, n)
+    if "f_limit" in data:
+        f_limit_arr = _float_array(data["f_limit"], "f_limit", source)
+        if f_limit_arr.size != 1:
+            raise InputError(f"{source}: 'f_limit' has shape {f_limit_arr.shape}, expected a "
+                             f"scalar")
+        f_limit = float(f_limit_arr.reshape(()))
+        if margin is None:
+            margin = f_true - f_limit
+    elif margin is not None:
+        f_limit = float(np.median(f_true - margin))
+
+    if "plane_point" in data:
+        plane_point = _float_array(data["plane_point"], "plane_point", source)
+        _check_shape(plane_point, "plane_point", (3,), source, n)
+    else:
+        plane_point = _guess_plane_point(arrays["p_tcp"], f_true, normal)
+        logger.info("%s: no 'plane_point'; surface placed through %s", source,
+                    np.array2string(plane_point, precision=4))
+
+    return {"t": t, "q": arrays["q"], "p_tcp": arrays["p_tcp"], "f_true": f_true,
+            "margin": margin, "normal": normal, "plane_point": plane_point,
+            "f_limit": np.asarray(f_limit)}
+
+
+def margin_states(margin: np.ndarray) -> np.ndarray:
+    """Safety state per sample: 0 safe (margin > :data:`NEAR_MARGIN_N`), 1 near, 2 violated.
+
+    Args:
+        margin: true margin ``f_c - f_limit`` [N], any shape.
+
+    Returns:
+        int array of the shape of ``margin``; indexes :data:`STATE_NAMES` / :data:`STATE_COLORS`.
+    """
+    margin = np.asarray(margin, dtype=float)
+    return np.where(margin < 0.0, 2, np.where(margin <= NEAR_MARGIN_N, 1, 0))
+
+
+def replay_frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """Pick the samples a replay shows: the nearest to every ``1/fps`` tick, plus the last.
+
+    Args:
+        t: sample times [s] of shape (N,), non-decreasing.
+        fps: replay frame rate [1/s].
+
+    Returns:
+        Increasing unique indices into ``t``.
+    """
+    t = np.asarray(t, dtype=float)
+    n_ticks = int(math.floor((t[-1] - t[0]) * fps + 1e-6)) + 1
+    ticks = t[0] + np.arange(n_ticks) / fps
+    right = np.clip(np.searchsorted(t, ticks), 0, t.size - 1)
+    left = np.clip(right - 1, 0, t.size - 1)
+    idx = np.where(np.abs(ticks - t[left]) <= np.abs(t[right] - ticks), left, right)
+    idx = np.unique(np.append(idx, t.size - 1))
+    return idx
+
+
+# ----------------------------------------------------------------------------------- writing
+
+
+def write_replay(trajectories: Mapping[str, Mapping[str, np.ndarray]], out_path: str | Path, *,
+                 fps: float = 50.0, title: str = "") -> Path:
+    """Write one self-contained HTML page replaying one or several Panda trajectories.
+
+    Args:
+        trajectories: name (e.g. the filter) → arrays as in ``trajectory.npz`` (see
+            :func:`validate_replay_trajectory`); several names are shown side by side.
+        out_path: the ``.html`` file to write (parent folders are created).
+        fps: replay frame rate [1/s]; playback is in real time.
+        title: page title; defaults to the trajectory names.
+
+    Returns:
+        ``out_path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        InputError: no trajectory, a non-positive ``fps``, or an unusable trajectory.
+    """
+    if not trajectories:
+        raise InputError("write_replay: no trajectory given")
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise InputError(f"write_replay: fps must be a positive number, got {fps!r}")
+    trajs = {str(name): validate_replay_trajectory(data, source=f"trajectory '{name}'")
+             for name, data in trajectories.items()}
+    title = title or "robot_safety replay — " + ", ".join(trajs)
+    scene = _build_scene(trajs, float(fps))
+    page = _render_page(scene, trajs, title, float(fps))
+
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_path.with_name(f".{out_path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        tmp.write_text(page, encoding="utf-8")
+        tmp.replace(out_path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    logger.info("wrote replay %s (%d trajectories, %.1f MB)", out_path, len(trajs),
+                out_path.stat().st_size / 1e6)
+    return out_path
+
+
+@dataclass
+class _Scene:
+    """Replay steps in page order: ``("cmd", base64 msgpack)`` or ``("clone", src, dst)``."""
+
+    steps: list[tuple[str, ...]] = field(default_factory=list)
+    animation: Animation = field(default_factory=Animation)
+
+    def send(self, command: Any) -> None:
+        data = umsgpack.packb(command.lower() if hasattr(command, "lower") else command,
+                              force_float_precision="single")
+        self.steps.append(("cmd", base64.b64encode(data).decode("ascii")))
+
+    def clone(self, src: str, dst: str) -> None:
+        self.steps.append(("clone", src, dst))
+
+
+def _build_scene(trajs: dict[str, dict[str, np.ndarray]], fps: float) -> _Scene:
+    arm = load_panda_arm()
+    model, visual_model = arm.model, arm.visual_model
+    data, visual_data = model.createData(), pin.GeometryData(visual_model)
+    scene = _Scene()
+    mesh_sources: dict[str, str] = {}  # mesh file → first scene path holding it
+    offsets = (np.arange(len(trajs)) - (len(trajs) - 1) / 2.0) * COMPARE_SPACING_M
+    used: set[str] = set()
+    camera_direction = _CAMERA_DIRECTION_ONE if len(trajs) == 1 else _CAMERA_DIRECTION_ROW
+
+    for (name, traj), y_offset in zip(trajs.items(), offsets, strict=True):
+        root = f"{_ROOT}/{_unique_node_name(name, used)}"
+        scene.send(SetTransform(_translation([0.0, float(y_offset), 0.0]), _path(root)))
+        idx = replay_frame_indices(traj["t"], fps)
+        times = ((traj["t"][idx] - traj["t"][idx[0]]) * fps).tolist()  # [frames]
+
+        # Arm: every visual geometry is a node moved to its world placement oMg per frame.
+        placements: list[list[pin.SE3]] = [[] for _ in visual_model.geometryObjects]
+        for i in idx:
+            pin.forwardKinematics(model, data, traj["q"][i])
+            pin.updateGeometryPlacements(model, data, visual_model, visual_data)
+            for g, oMg in enumerate(visual_data.oMg):
+                placements[g].append(oMg.copy())
+        for g, geom in enumerate(visual_model.geometryObjects):
+            node = f"{root}/arm/{_safe_name(geom.name)}"
+            if not _add_mesh(scene, node, geom, mesh_sources):
+                continue
+            scene.send(SetTransform(placements[g][0].homogeneous, _path(node)))
+            positions = [m.translation.tolist() for m in placements[g]]
+            quats = [pin.Quaternion(m.rotation).coeffs().tolist() for m in placements[g]]
+            _animate(scene, node, fps, times, position=positions, quaternion=quats)
+
+        _add_surface(scene, f"{root}/surface", traj)
+        _add_path(scene, f"{root}/tcp_path", traj["p_tcp"][idx])
+        _add_force_arrow(scene, f"{root}/contact_force", traj, idx, fps, times)
+        _add_label(scene, f"{root}/label", name, traj, camera_direction)
+
+    _set_camera(scene, trajs, offsets, camera_direction)
+    scene.send(SetAnimation(scene.animation, play=True, repetitions=1))
+    return scene
+
+
+def _add_mesh(scene: _Scene, node: str, geom: pin.GeometryObject,
+              mesh_sources: dict[str, str]) -> bool:
+    """Put ``geom``'s mesh at ``node`` (embedding each mesh file once); False if skipped."""
+    mesh_path = Path(geom.meshPath) if geom.meshPath else None
+    suffix = mesh_path.suffix.lower() if mesh_path else ""
+    if mesh_path is None or suffix not in (".dae", ".stl", ".obj"):
+        logger.warning("replay: visual geometry '%s' has no .dae/.stl/.obj mesh ('%s'); "
+                       "not drawn", geom.name, geom.meshPath)
+        return False
+    scale = np.asarray(geom.meshScale, dtype=float).reshape(3)
+    key = f"{mesh_path.resolve()}|{scale.tolist()}|{geom.meshColor.tolist()}"
+    if key in mesh_sources:
+        scene.clone(mesh_sources[key], node)
+        return True
+    if not mesh_path.is_file():
+        logger.warning("replay: mesh file '%s' of '%s' not found; not drawn", mesh_path,
+                       geom.name)
+        return False
+    intrinsic = np.diag([*scale.tolist(), 1.0])
+    if suffix == ".dae":
+        # meshcat's "_meshfile_object" keeps the Collada file's own materials.
+        obj = {"metadata": {"version": 4.5, "type": "Object"}, "geometries": [],
+               "materials": [],
+               "object": {"uuid": str(uuid.uuid4()), "type": "_meshfile_object",
+                          "format": "dae", "data": mesh_path.read_text(encoding="utf-8",
+                                                                       errors="replace"),
+                          "resources": {}, "matrix": intrinsic.flatten().tolist()}}
+        scene.send({"type": "set_object", "object": obj, "path": node})
+    else:
+        loader = mg.StlMeshGeometry if suffix == ".stl" else mg.ObjMeshGeometry
+        color = np.clip(np.asarray(geom.meshColor, dtype=float), 0.0, 1.0)
+        material = mg.MeshPhongMaterial(color=_rgb_int(color[:3]), opacity=float(color[3]))
+        mesh = mg.Mesh(loader.from_file(str(mesh_path)), material)
+        cmd = SetObject(mesh, path=_path(node)).lower()
+        cmd["object"]["object"]["matrix"] = intrinsic.flatten().tolist()
+        scene.send(cmd)
+    mesh_sources[key] = node
+    return True
+
+
+def _add_surface(scene: _Scene, node: str, traj: dict[str, np.ndarray]) -> None:
+    """Thin box whose top face lies on the contact plane, centred under the TCP path."""
+    n, p0 = traj["normal"], traj["plane_point"]
+    rot = _frame_with_z(n)
+    e1, e2 = rot[:, 0], rot[:, 1]
+    p = traj["p_tcp"]
+    lo = np.array([np.min(p @ e1), np.min(p @ e2)])
+    hi = np.array([np.max(p @ e1), np.max(p @ e2)])
+    mid = (lo + hi) / 2.0
+    half = np.maximum(_SURFACE_MIN_HALF_M, (hi - lo) / 2.0 + _SURFACE_BORDER_M)
+    centre = mid[0] * e1 + mid[1] * e2 + float(p0 @ n) * n - 0.5 * _SURFACE_THICKNESS_M * n
+    box = mg.Box([2.0 * float(half[0]), 2.0 * float(half[1]), _SURFACE_THICKNESS_M])
+    scene.send(SetObject(box, mg.MeshPhongMaterial(color=0xB9A88C), _path(node)))
+    scene.send(SetTransform(_homogeneous(rot, centre), _path(node)))
+
+
+def _add_path(scene: _Scene, node: str, p_tcp: np.ndarray) -> None:
+    """TCP path as a line, drawn over the surface (the TCP is a few mm inside it in contact)."""
+    points = np.ascontiguousarray(p_tcp.T, dtype=np.float32)
+    material = mg.LineBasicMaterial(color=0x1D3FBB, transparent=True, depthTest=False)
+    line = mg.Line(mg.PointsGeometry(points), material)
+    cmd = SetObject(line, path=_path(node)).lower()
+    cmd["object"]["object"]["renderOrder"] = 5
+    scene.send(cmd)
+
+
+def _add_force_arrow(scene: _Scene, node: str, traj: dict[str, np.ndarray], idx: np.ndarray,
+                     fps: float, times: list[float]) -> None:
+    """Arrow at the TCP along +normal, length ∝ |f_c|, one pre-coloured copy per safety state."""
+    f = traj["f_true"][idx]
+    state = margin_states(traj["margin"][idx])
+    in_contact = np.abs(f) > CONTACT_EPS_N
+    length = np.where(in_contact, np.abs(f) * ARROW_M_PER_N, 0.0)
+    head = np.minimum(_HEAD_LENGTH_M, 0.5 * length)
+    shaft = length - head
+    # Arrow frame: +y (three.js cylinder axis) along the outward normal.
+    rot = _frame_with_z(traj["normal"])[:, [1, 2, 0]]
+    scene.send(SetTransform(_homogeneous(rot, traj["p_tcp"][idx[0]]), _path(node)))
+    _animate(scene, node, fps, times, position=traj["p_tcp"][idx].tolist())
+
+    shaft_scale = np.maximum(shaft, _TINY_SCALE)
+    head_scale = np.maximum(head / _HEAD_LENGTH_M, _TINY_SCALE)
+    ones = np.ones_like(shaft)
+    zeros = np.zeros_like(shaft)
+    _animate(scene, f"{node}/shaft", fps, times,
+             position=np.column_stack([zeros, shaft / 2.0, zeros]).tolist(),
+             scale=np.column_stack([ones, shaft_scale, ones]).tolist())
+    _animate(scene, f"{node}/head", fps, times,
+             position=np.column_stack([zeros, shaft + head / 2.0, zeros]).tolist(),
+             scale=np.column_stack([head_scale, head_scale, head_scale]).tolist())
+    shapes = {"shaft": mg.Cylinder(1.0, radius=_SHAFT_RADIUS_M),
+              "head": mg.Cylinder(_HEAD_LENGTH_M, radiusTop=0.0, radiusBottom=_HEAD_RADIUS_M)}
+    for part, shape in shapes.items():
+        for s, (state_name, color) in enumerate(zip(STATE_NAMES, STATE_COLORS, strict=True)):
+            leaf = f"{node}/{part}/{state_name}"
+            material = mg.MeshBasicMaterial(color=color, transparent=True, depthTest=False)
+            cmd = SetObject(shape, material, _path(leaf)).lower()
+            cmd["object"]["object"]["renderOrder"] = 10
+            scene.send(cmd)
+            visible = (in_contact & (state == s)).tolist()
+            scene.send(SetProperty("visible", bool(visible[0]), _path(leaf)))
+            _animate(scene, leaf, fps, times, visible=visible)
+
+
+def _add_label(scene: _Scene, node: str, name: str, traj: dict[str, np.ndarray],
+               camera_direction: np.ndarray) -> None:
+    """Name and minimum margin on a plate coloured by the worst state, turned to the camera."""
+    margin = traj["margin"]
+    worst = int(np.max(margin_states(margin)))
+    facing = camera_direction * np.array([1.0, 1.0, 0.0])
+    normal = facing / np.linalg.norm(facing)
+    up = np.array([0.0, 0.0, 1.0])
+    rot = np.column_stack([np.cross(up, normal), up, normal])
+    scene.send(SetTransform(_homogeneous(rot, [0.0, 0.0, _LABEL_HEIGHT_M]), _path(node)))
+    w = _LABEL_WIDTH_M
+    plate = mg.Box([w, 0.38 * w, 0.005])
+    scene.send(SetObject(plate, mg.MeshLambertMaterial(color=STATE_COLORS[worst]),
+                         _path(f"{node}/plate")))
+    lines = {"name": (name, 0.067 * w, 64),
+             "margin": (f"min margin {float(np.min(margin)):+.2f} N", -0.1 * w, 40)}
+    for key, (text, height, font_size) in lines.items():
+        texture = mg.GenericTexture({"type": "_text", "text": text, "font_size": font_size,
+                                     "font_face": "sans-serif"})
+        material = mg.MeshBasicMaterial(map=texture, transparent=True, alphaTest=0.3)
+        plane = _PlaneGeometry(w, w)
+        text_node = f"{node}/{key}"
+        scene.send(SetObject(plane, material, _path(text_node)))
+        # The canvas draws the text's baseline at its centre: shift it up by ~1/3 font height.
+        shift = height - w * font_size / 256.0 / 3.0
+        scene.send(SetTransform(_translation([0.0, shift, 0.004]), _path(text_node)))
+
+
+def _set_camera(scene: _Scene, trajs: dict[str, dict[str, np.ndarray]], offsets: np.ndarray,
+                camera_direction: np.ndarray) -> None:
+    """Frame the arms from the front right, far enough to see every arm.
+
+    meshcat 0.3.2's camera always looks at, and orbits about, the world origin (its orbit
+    target cannot be set by a command). So the point of interest is moved there instead: the
+    replay content and meshcat's floor grid and axes are shifted by minus that point.
+    """
+    tcp = np.mean([np.mean(tr["p_tcp"], axis=0) for tr in trajs.values()], axis=0)
+    look_at = np.array([0.5 * tcp[0], 0.0, max(0.35, 0.5 * (tcp[2] + 0.7))])
+    for node in (_ROOT, "/Grid", "/Axes"):
+        scene.send(SetTransform(_translation(-look_at), _path(node)))
+    span = float(offsets[-1] - offsets[0]) if offsets.size > 1 else 0.0
+    direction = camera_direction / np.linalg.norm(camera_direction)
+    eye = direction * (_CAMERA_DISTANCE_M + 0.75 * span)
+    # The camera sits in meshcat's y-up "rotated" frame: world (x, y, z) is (x, z, -y) there.
+    scene.send(SetProperty("position", [float(eye[0]), float(eye[2]), float(-eye[1])],
+                           _path("/Cameras/default/rotated/<object>")))
+
+
+def _animate(scene: _Scene, node: str, fps: float, times: list[float], **tracks: list) -> None:
+    jstypes = {"position": "vector3", "quaternion": "quaternion", "scale": "vector3",
+               "visible": "boolean"}
+    clip = scene.animation.clips.setdefault(_path(node), AnimationClip(fps=fps))
+    for prop, values in tracks.items():
+        clip.tracks[prop] = AnimationTrack(prop, jstypes[prop], list(times), list(values))
+
+
+# -------------------------------------------------------------------------------------- page
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#replay-legend {{ position: absolute; left: 8px; top: 8px; max-width: 46em;
+  padding: 6px 10px; font: 13px/1.35 sans-serif; color: #111; pointer-events: none;
+  background: rgba(255, 255, 255, 0.82); border-radius: 4px; }}
+#replay-legend b.c {{ display: inline-block; width: 0.9em; height: 0.9em;
+  vertical-align: -0.1em; border-radius: 2px; }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="replay-legend">{legend}</div>
+<pre id="replay-status" hidden>{{"ok": false, "error": "not loaded"}}</pre>
+<script>
+{viewer_js}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+</script>
+<script>
+var REPLAY_STEPS = [
+{steps}
+];
+</script>
+<script>
+(function () {{
+  var status = document.getElementById("replay-status");
+  function decode(b64) {{
+    var s = atob(b64), u = new Uint8Array(s.length);
+    for (var i = 0; i < s.length; i++) u[i] = s.charCodeAt(i);
+    return u;
+  }}
+  function split(p) {{ return p.split("/").filter(function (x) {{ return x.length > 0; }}); }}
+  try {{
+    var nCmd = 0, nClone = 0;
+    for (var k = 0; k < REPLAY_STEPS.length; k++) {{
+      var step = REPLAY_STEPS[k];
+      if (step[0] === "cmd") {{
+        viewer.handle_command_bytearray(decode(step[1])); nCmd++;
+      }} else if (step[0] === "clone") {{
+        var src = viewer.scene_tree.find(split(step[1]).concat(["<object>"])).object;
+        viewer.set_object(split(step[2]), src.clone()); nClone++;
+      }}
+      REPLAY_STEPS[k] = null;
+    }}
+    var anim = viewer.animator, frames = 0, tracks = 0;
+    anim.actions.forEach(function (a) {{
+      a.getClip().tracks.forEach(function (t) {{
+        tracks++; frames = Math.max(frames, t.times.length);
+      }});
+    }});
+    var m = /(?:^#|&)t=([0-9.eE+-]+)/.exec(window.location.hash);
+    if (m) {{
+      var t = parseFloat(m[1]);
+      anim.pause(); anim.seek(t); anim.display_progress(t);
+    }}
+    status.textContent = JSON.stringify({{ok: true, commands: nCmd, clones: nClone,
+      actions: anim.actions.length, tracks: tracks, frames: frames, duration: anim.duration}});
+  }} catch (e) {{
+    status.textContent = JSON.stringify({{ok: false, error: String((e && e.stack) || e)}});
+  }}
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+def _render_page(scene: _Scene, trajs: dict[str, dict[str, np.ndarray]], title: str,
+                 fps: float) -> str:
+    viewer_js = _VIEWER_JS.read_text(encoding="utf-8")
+    if "</script" in viewer_js.lower():
+        raise RuntimeError(f"{_VIEWER_JS} contains '</script>' and cannot be inlined")
+    steps = ",\n".join(_js_literal(list(step)) for step in scene.steps)
+    return _PAGE.format(title=html.escape(title), legend=_legend(trajs, title, fps),
+                        viewer_js=viewer_js, steps=steps)
+
+
+def _legend(trajs: dict[str, dict[str, np.ndarray]], title: str, fps: float) -> str:
+    swatch = [f'<b class="c" style="background:#{c:06x}"></b>' for c in STATE_COLORS]
+    rows = []
+    for name, tr in trajs.items():
+        worst = int(np.max(margin_states(tr["margin"])))
+        n_bad = int(np.sum(tr["margin"] < 0.0))
+        rows.append(f"{swatch[worst]} <b>{html.escape(name)}</b>: min margin "
+                    f"{float(np.min(tr['margin'])):+.2f} N, {n_bad} samples below the limit")
+    where = "left to right: " if len(trajs) > 1 else ""
+    limits = sorted({float(tr["f_limit"]) for tr in trajs.values()})
+    return (f"<b>{html.escape(title)}</b><br>"
+            f"Arrow: contact force on the tool at the TCP ({ARROW_M_PER_N * 100:g} cm per N, "
+            f"hidden out of contact); colour = margin f<sub>c</sub> − f<sub>limit</sub> "
+            f"(f<sub>limit</sub> = {', '.join(f'{v:g}' for v in limits)} N): "
+            f"{swatch[0]} &gt; {NEAR_MARGIN_N:g} N {swatch[1]} 0–{NEAR_MARGIN_N:g} N "
+            f"{swatch[2]} &lt; 0 (violated). Blue line: TCP path.<br>"
+            f"{where}{'<br>'.join(rows)}<br>"
+            f"Real-time playback at {fps:g} fps: Open Controls → Animations (play, pause, "
+            f"time); append #t=SECONDS to the address to open paused at that time.")
+
+
+# ----------------------------------------------------------------------------------- helpers
+
+
+class _PlaneGeometry(mg.Geometry):
+    """three.js ``PlaneGeometry`` (not wrapped by meshcat 0.3.2), in its local x-y plane."""
+
+    def __init__(self, width: float, height: float) -> None:
+        super().__init__()
+        self.width, self.height = width, height
+
+    def lower(self, object_data: Any) -> dict[str, Any]:
+        return {"uuid": self.uuid, "type": "PlaneGeometry", "width": self.width,
+                "height": self.height}
+
+
+def _path(path: str) -> MeshcatPath:
+    return MeshcatPath(tuple(p for p in path.split("/") if p))
+
+
+def _translation(p: Any) -> np.ndarray:
+    return _homogeneous(np.eye(3), p)
+
+
+def _homogeneous(rot: np.ndarray, p: Any) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rot
+    m[:3, 3] = np.asarray(p, dtype=float)
+    return m
+
+
+def _frame_with_z(z: np.ndarray) -> np.ndarray:
+    """Rotation whose third column is the unit vector ``z``, first column close to world x."""
+    z = np.asarray(z, dtype=float) / np.linalg.norm(z)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = ref - (ref @ z) * z
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _guess_plane_point(p_tcp: np.ndarray, f_true: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    contact = np.flatnonzero(np.abs(f_true) > CONTACT_EPS_N)
+    if contact.size:
+        return p_tcp[contact[0]].copy()
+    deepest = p_tcp[int(np.argmin(p_tcp @ normal))]
+    return deepest - 0.05 * normal
+
+
+def _float_array(value: Any, key: str, source: str) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{source}: '{key}' is not numeric ({_one_line(exc)})") from exc
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{source}: '{key}' holds NaN or infinite values")
+    return arr
+
+
+def _check_shape(arr: np.ndarray, key: str, shape: tuple[int | str, ...], source: str,
+                 n: int) -> None:
+    """Raise unless ``arr.shape`` is ``shape`` with ``"N"`` standing for ``n = len(t)``."""
+    expected = tuple(n if s == "N" else s for s in shape)
+    if arr.shape != expected:
+        want = "(" + ", ".join(str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
+        with_n = f" with N = len(t) = {n}" if "N" in shape else ""
+        raise InputError(f"{source}: '{key}' has shape {arr.shape}, expected {want}{with_n}")
+
+
+def _names(keys: list[str]) -> str:
+    return ", ".join(f"'{k}'" for k in keys)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _safe_name(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "unnamed"
+
+
+def _unique_node_name(name: str, used: set[str]) -> str:
+    base = _safe_name(name)
+    node, k = base, 2
+    while node in used:
+        node, k = f"{base}_{k}", k + 1
+    used.add(node)
+    return node
+
+
+def _rgb_int(rgb: np.ndarray) -> int:
+    r, g, b = (int(round(255 * float(c))) for c in rgb)
+    return (r << 16) | (g << 8) | b
+
+
+def _js_literal(value: Any) -> str:
+    """JSON safe to inline in a <script> element."""
+    return json.dumps(value).replace("<", "\\u003c").replace(">", "\\u003e")

@@ -1,0 +1,95 @@
+"""Run a scenario for one or several filters and write every output (the CLI's code path)."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from robot_safety import __version__
+from robot_safety.config import ScenarioConfig
+from robot_safety.filters import make_filter
+from robot_safety.metrics import summarize
+from robot_safety.output import trajectory_arrays, write_json, write_trajectory
+from robot_safety.plots import plot_force, plot_gp, plot_margin
+from robot_safety.sim import RunResult, make_plant, run_filter
+
+log = logging.getLogger(__name__)
+
+ProgressFn = Callable[[str], None]
+
+
+def validate_scenario(cfg: ScenarioConfig, filters: list[str]) -> None:
+    """Build the plant and every filter once, so bad input fails before anything runs.
+
+    Raises:
+        ConfigError, ScenarioError: the scenario cannot run.
+    """
+    plant = make_plant(cfg)
+    for name in filters:
+        make_filter(name, cfg, plant.mass)
+
+
+def default_out_dir(cfg: ScenarioConfig) -> Path:
+    """``runs/<scenario>-<timestamp>/``."""
+    return Path("runs") / f"{cfg.scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
+                 seed: int | None = None, progress: ProgressFn | None = None,
+                 write_replays: bool = True) -> dict[str, Any]:
+    """Run ``filters`` on ``cfg``, writing outputs into ``out_dir`` as each filter finishes.
+
+    ``summary.json`` is rewritten after every filter, so an interrupted compare keeps what it
+    finished. Returns the summary dict.
+    """
+    seed = cfg.seed if seed is None else seed
+    validate_scenario(cfg, filters)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, Any] = {
+        "scenario": cfg.scenario, "plant": cfg.plant, "f_limit_N": cfg.f_limit, "seed": seed,
+        "barrier": cfg.filter.barrier, "gp_data": cfg.gp.data, "version": __version__,
+        "filters": {},
+    }
+    trajs: dict[str, dict] = {}
+    betas: dict[str, float] = {}
+    for name in filters:
+        if progress:
+            progress(f"{name}: running {cfg.sim.duration:g} s at {1.0 / cfg.sim.dt:g} Hz")
+        run: RunResult = run_filter(cfg, name, seed=seed, progress=progress)
+        entry = summarize(run, cfg.f_limit)
+        arrays = trajectory_arrays(run, cfg)
+        fdir = out_dir / name
+        write_trajectory(fdir / "trajectory.npz", arrays)
+        one = {name: arrays}
+        plot_force(one, cfg.f_limit, fdir / "force.png", f"{cfg.scenario}: {name}")
+        plot_margin(one, fdir / "margin.png", f"{cfg.scenario}: {name}")
+        if "beta" in entry:
+            betas[name] = float(entry["beta"])  # type: ignore[arg-type]
+            plot_gp(one, betas, fdir / "gp_posterior.png", f"{cfg.scenario}: {name}")
+        if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
+            from robot_safety.replay import write_replay
+
+            entry["replay"] = str(write_replay({name: arrays}, fdir / "replay.html",
+                                               fps=cfg.replay.fps,
+                                               title=f"{cfg.scenario}: {name}"))
+        summary["filters"][name] = entry
+        trajs[name] = arrays
+        write_json(out_dir / "summary.json", summary)
+        if progress:
+            progress(f"{name}: violations {entry['violations']}, min margin "
+                     f"{entry['min_margin_N']:.3f} N, episodes {entry['episodes']}")
+    if len(trajs) > 1:
+        plot_force(trajs, cfg.f_limit, out_dir / "compare_force.png", cfg.scenario)
+        plot_margin(trajs, out_dir / "compare_margin.png", cfg.scenario)
+        plot_gp(trajs, betas, out_dir / "compare_gp_posterior.png", cfg.scenario)
+        if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
+            from robot_safety.replay import write_replay
+
+            summary["compare_replay"] = str(write_replay(trajs, out_dir / "replay.html",
+                                                         fps=cfg.replay.fps,
+                                                         title=cfg.scenario))
+        write_json(out_dir / "summary.json", summary)
+    return summary

@@ -1,0 +1,55 @@
+import numpy as np
+import pytest
+
+from robot_safety.adaptation import ParameterEstimator
+from robot_safety.barrier import ContactForceBarrier
+from robot_safety.errors import ConfigError, GammaConditionError
+
+
+def make(gamma=(3e4, 3e4)):
+    return ParameterEstimator(np.array([1080.0, 20.0]), np.array(gamma), np.array([900.0, 5.0]),
+                              np.array([1200.0, 30.0]))
+
+
+def test_update_law_is_eq26_and_projects(rng):
+    bar = ContactForceBarrier(-8.0, 1.0)
+    est = make()
+    x, xd = 0.006, 0.02
+    t = bar.terms(x, xd, 0.0, est.theta)
+    _, F, _ = bar.dynamics(x, xd)
+    expected = -np.diag(est.gamma) @ (t.dh_ds @ F)  # -Gamma (dh/dx F)^T
+    np.testing.assert_allclose(est.rate(t.lF), expected, rtol=1e-12)
+    theta_before = est.theta.copy()
+    est.update(t.lF, 1e-4)
+    np.testing.assert_allclose(est.theta, theta_before + 1e-4 * expected, rtol=1e-12)
+    for _ in range(100000):  # drive it to the box
+        est.update(t.lF, 1e-3)
+    assert np.all(est.theta >= est.theta_min) and np.all(est.theta <= est.theta_max)
+    assert est.theta[0] == pytest.approx(900.0)
+
+
+def test_lambda_eq12():
+    est = make()
+    dh_dth = np.array([-0.005, -0.01])
+    np.testing.assert_allclose(est.lam(dh_dth), est.theta - est.gamma * dh_dth)
+
+
+def test_tightening_and_condition_27():
+    est = make()
+    v = np.array([300.0, 25.0])
+    assert est.tightening() == pytest.approx(0.5 * np.sum(v * v / 3e4))
+    est.check_condition(h_r0=2.0)  # 3e4 >= 90625 / 4 = 22656
+    small = make((1e4, 1e4))
+    with pytest.raises(GammaConditionError, match=r"condition \(27\)") as err:
+        small.check_condition(h_r0=2.0)
+    assert "22656" in str(err.value)
+    assert isinstance(err.value, ConfigError)
+    # (27) guarantees the tightening never exceeds h_r0
+    assert est.tightening() <= 2.0
+
+
+def test_smid_shrink_never_grows():
+    est = make()
+    est.shrink(np.array([950.0, 0.0]), np.array([1300.0, 25.0]))
+    np.testing.assert_allclose(est.theta_min, [950.0, 5.0])
+    np.testing.assert_allclose(est.theta_max, [1200.0, 25.0])

@@ -1,0 +1,69 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "robot_safety", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["run", "paper_case1", "--set", "contact.true.stifness=3"],
+     "unknown key 'contact.true.stifness' (allowed here: law, k, b, n)"),
+    (["run", "paper_case1", "--set", "contact.tru.k=3"],
+     "unknown key 'contact.tru' — did you mean 'contact.true'"),
+    (["run", "paper_case1", "--set", "contact.true.k=\"hard\""],
+     "contact.true.k: expected a number"),
+    (["run", "paper_case1", "--set", "contact.true.k=-1000"], "must be > 0"),
+    (["run", "/no/such/config.toml"], "does not exist"),
+    (["run", "paper_case1", "--filter", "gpracbff"], "did you mean 'gpracbf'"),
+    (["compare", "paper_case1", "--filters", "cbf,magic"], "unknown filter 'magic'"),
+    (["run", "paper_case1", "--seed", "abc"], "invalid int value"),
+    (["run", "paper_case1", "--set", "adaptation.gamma=[10.0, 10.0]"], "condition (27)"),
+    (["replay", "/no/such/trajectory.npz"], "does not exist"),
+    (["frobnicate"], "invalid choice"),
+])
+def test_bad_input_one_line_exit_2(args, needle, tmp_path):
+    out = tmp_path / "out"
+    r = cli(*args, "--out", str(out)) if args[0] in ("run", "compare") else cli(*args)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in r.stderr
+    assert not out.exists()  # nothing written before the input was validated
+
+
+def test_list_names_configs_and_filters():
+    r = cli("list")
+    assert r.returncode == 0
+    for name in ("paper_case1", "paper_case2", "none", "gpracbf"):
+        assert name in r.stdout
+
+
+def test_run_writes_contract_files(tmp_path):
+    out = tmp_path / "run"
+    r = cli("run", "paper_case1", "--filter", "racbf", "--out", str(out), "--seed", "3",
+            "--set", "sim.duration=2.0")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["scenario"] == "paper_case1" and s["plant"] == "point_mass" and s["seed"] == 3
+    assert s["f_limit_N"] == -8.0
+    e = s["filters"]["racbf"]
+    for key in ("violations", "min_margin_N", "constrained_mean_margin_N", "force_rmse_N",
+                "infeasible_steps", "episodes", "max_violation_N"):
+        assert key in e
+    for key in ("filter_time_us", "step_time_us"):
+        assert set(e[key]) == {"median", "p99"}
+    tr = np.load(out / "racbf" / "trajectory.npz")
+    for key in ("t", "f_true", "f_meas", "f_des", "u_nom", "u_safe", "margin", "feasible",
+                "theta_hat"):
+        assert key in tr.files
+    assert len(tr["t"]) == 2000 and tr["theta_hat"].shape == (2000, 2)
+    np.testing.assert_allclose(tr["margin"], tr["f_true"] + 8.0)
+    assert e["violations"] == int(np.sum(tr["f_true"] < -8.0))
+    assert (out / "racbf" / "force.png").stat().st_size > 1000

@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+
+from robot_safety.gp import ADPGaussianProcess, ADPKernel, SquaredExponential, theorem_beta
+
+
+def data(rng, n=40):
+    S = np.column_stack([rng.uniform(0, 0.01, n), rng.normal(0, 0.03, n)])
+    U = rng.normal(5, 3, n)
+    Z = np.sin(300 * S[:, 0]) + 0.3 * U * np.cos(20 * S[:, 1])
+    return S, U, Z
+
+
+def test_adp_gram_symmetric_psd(rng):
+    S, U, _ = data(rng, 60)
+    k = ADPKernel(SquaredExponential([0.004, 0.05], 2.0), SquaredExponential([0.004, 0.05], 0.5))
+    K = k.gram(S, U)
+    np.testing.assert_allclose(K, K.T, atol=1e-12)
+    assert np.linalg.eigvalsh(K).min() > -1e-9 * np.abs(K).max()
+    # definition (16): y^T diag(k1, k2) y'
+    i, j = 3, 17
+    k1 = 4.0 * np.exp(-0.5 * np.sum(((S[i] - S[j]) / [0.004, 0.05]) ** 2))
+    k2 = 0.25 * np.exp(-0.5 * np.sum(((S[i] - S[j]) / [0.004, 0.05]) ** 2))
+    assert K[i, j] == pytest.approx(k1 + U[i] * U[j] * k2)
+
+
+def test_posterior_matches_dense_bruteforce(rng):
+    S, U, Z = data(rng)
+    gp = ADPGaussianProcess(np.array([0.004, 0.05]), (2.0, 0.5), 0.1)
+    gp.set_data(S, U, Z)
+    Kn = gp.kernel.gram(S, U) + 0.01 * np.eye(len(U))
+    for _ in range(10):
+        s = np.array([rng.uniform(0, 0.01), rng.normal(0, 0.03)])
+        pred = gp.predict(s)
+        for u in (-3.0, 0.0, 4.5, 12.0):
+            ks = gp.kernel.gram(S, U, s[None, :], np.array([u]))[:, 0]
+            kss = gp.kernel.gram(s[None, :], np.array([u]))[0, 0]
+            mu = ks @ np.linalg.solve(Kn, Z)
+            var = kss - ks @ np.linalg.solve(Kn, ks)
+            assert pred.mu(u) == pytest.approx(mu, rel=1e-8, abs=1e-10)
+            assert pred.sigma(u) ** 2 == pytest.approx(var, rel=1e-6, abs=1e-10)
+        m, sd = gp.predict_batch(s[None, :], np.array([4.5]))
+        assert m[0] == pytest.approx(pred.mu(4.5)) and sd[0] == pytest.approx(pred.sigma(4.5))
+
+
+def test_append_equals_refactor(rng):
+    S, U, Z = data(rng, 30)
+    a = ADPGaussianProcess(np.array([0.004, 0.05]), (2.0, 0.5), 0.1)
+    for i in range(30):
+        a.append(S[i], U[i], Z[i])
+    b = ADPGaussianProcess(np.array([0.004, 0.05]), (2.0, 0.5), 0.1)
+    b.set_data(S, U, Z)
+    s = np.array([0.005, 0.0])
+    np.testing.assert_allclose(a.predict(s).mean, b.predict(s).mean, rtol=1e-8)
+    np.testing.assert_allclose(a.predict(s).chol.T @ a.predict(s).chol,
+                               b.predict(s).chol.T @ b.predict(s).chol, rtol=1e-7, atol=1e-12)
+
+
+def test_variance_shrinks_with_data_and_ignores_targets(rng):
+    S, U, Z = data(rng, 30)
+    gp = ADPGaussianProcess(np.array([0.004, 0.05]), (2.0, 0.5), 0.1)
+    s = S[5]
+    prior = gp.predict(s).sigma(U[5])
+    gp.set_data(S, U, Z)
+    post = gp.predict(s).sigma(U[5])
+    gp.set_targets(10 * Z + 3)
+    assert post < 0.2 * prior
+    assert gp.predict(s).sigma(U[5]) == pytest.approx(post)
+
+
+def test_information_gain_and_theorem_beta(rng):
+    S, U, Z = data(rng, 25)
+    gp = ADPGaussianProcess(np.array([0.004, 0.05]), (2.0, 0.5), 0.1)
+    gp.set_data(S, U, Z)
+    K = gp.kernel.gram(S, U)
+    direct = 0.5 * np.linalg.slogdet(np.eye(25) + K / 0.01)[1]
+    assert gp.information_gain() == pytest.approx(direct, rel=1e-9)
+    beta = theorem_beta(1.0, direct, 25, 0.05)
+    assert beta == pytest.approx(np.sqrt(2 + 300 * direct * np.log(26 / 0.05) ** 3))
+
+
+def test_marginal_likelihood_and_fit(rng):
+    S, U, _ = data(rng, 50)
+    truth = ADPGaussianProcess(np.array([0.004, 0.05]), (3.0, 0.2), 0.1)
+    K = truth.kernel.gram(S, U) + 0.01 * np.eye(50)
+    Z = np.linalg.cholesky(K) @ rng.standard_normal(50)
+    gp = ADPGaussianProcess(np.array([0.004, 0.05]), (1.0, 1.0), 0.1)
+    gp.set_data(S, U, Z)
+    lml = gp.log_marginal_likelihood()
+    direct = -0.5 * Z @ np.linalg.solve(gp.kernel.gram(S, U) + 0.01 * np.eye(50), Z) - 0.5 * (
+        np.linalg.slogdet(gp.kernel.gram(S, U) + 0.01 * np.eye(50))[1]) - 25 * np.log(2 * np.pi)
+    assert lml == pytest.approx(direct, rel=1e-9)
+    a1, a2 = gp.fit_amplitudes((1.0, 1.0))
+    assert gp.log_marginal_likelihood() >= lml
+    assert 1.0 < a1 < 10.0  # true 3.0

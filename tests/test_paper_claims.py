@@ -1,0 +1,69 @@
+"""The paper's claims on its own 1-D plant, through the CLI's code path (run_scenario).
+
+Where a claim does not hold in this simulation the test asserts what does happen and why
+(see docs/method.md, 'Results'), rather than being bent to pass.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from robot_safety.config import load_config
+from robot_safety.runner import run_scenario
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def case1(tmp_path_factory):
+    out = tmp_path_factory.mktemp("case1")
+    run_scenario(load_config("paper_case1"), list(load_config("paper_case1").filters), out)
+    return json.loads((out / "summary.json").read_text())["filters"]
+
+
+@pytest.fixture(scope="module")
+def case2(tmp_path_factory):
+    out = tmp_path_factory.mktemp("case2")
+    run_scenario(load_config("paper_case2"), list(load_config("paper_case2").filters), out)
+    return json.loads((out / "summary.json").read_text())["filters"], out
+
+
+def test_case1_nominal_violates_adaptive_filters_do_not(case1):
+    assert case1["none"]["violations"] > 1000
+    assert case1["none"]["max_violation_N"] > 3.0
+    assert case1["acbf"]["violations"] == 0
+    assert case1["racbf"]["violations"] == 0
+
+
+def test_case1_racbf_less_conservative_than_acbf(case1):
+    assert case1["racbf"]["constrained_mean_margin_N"] < case1["acbf"]["constrained_mean_margin_N"]
+
+
+def test_case2_gp_filters_safe_after_learning_and_gpracbf_less_conservative(case2):
+    s, _ = case2
+    assert s["none"]["violations"] > 1000
+    for name in ("gpcbf", "gpracbf"):
+        assert s[name]["violations"] == 0
+        assert s[name]["infeasible_steps"] == 0
+        assert s[name]["episodes"] >= 2 and s[name]["gp_points"] > 0
+    assert s["gpracbf"]["constrained_mean_margin_N"] < s["gpcbf"]["constrained_mean_margin_N"]
+
+
+def test_case2_acbf_violates(case2):
+    s, _ = case2
+    # the update law (26) drives k_hat to the bottom of Theta; with alpha = 0 the composite
+    # barrier argument protects h(x, theta_hat) only, and the TRUE force crosses the limit
+    assert s["acbf"]["violations"] > 100
+
+
+def test_case2_model_barrier_is_conservative_for_cbf_and_racbf(case2):
+    """Paper: CBF and RaCBF violate in case 2. Here they do not: with x in metres the
+    Hunt-Crossley surface is weaker than the Kelvin-Voigt model at these penetrations
+    (1080 x^1.2 < 1080 x), so h = model force - limit >= 0 keeps the TRUE force well inside."""
+    s, out = case2
+    tr = np.load(out / "cbf" / "trajectory.npz")
+    assert s["cbf"]["violations"] == 0 and s["racbf"]["violations"] == 0
+    inside = tr["x_true"] > 1e-3
+    assert np.all(tr["f_true"][inside] > -(1080.0 * tr["x_true"][inside]))  # weaker than model
+    assert s["cbf"]["constrained_mean_margin_N"] > 2.0

@@ -1,0 +1,83 @@
+import math
+
+import numpy as np
+import pytest
+
+from robot_safety.solvers import ScalarSafetyProblem, fallback_input, make_solver, solve_exact
+from robot_safety.solvers.qp_proxsuite import ProxsuiteQP
+from robot_safety.solvers.socp_clarabel import ClarabelSOCP
+from robot_safety.solvers.socp_cvxpy import CvxpyParametric, solve_cvxpy_rebuilt
+
+
+def random_socp(rng):
+    R = np.triu(rng.normal(size=(2, 2)))
+    return ScalarSafetyProblem(u_nom=rng.normal() * 8, a=rng.normal() * 4, b=rng.normal() * 2,
+                               u_min=-10.0, u_max=10.0, beta=abs(rng.normal()) * 2, R=R)
+
+
+def test_exact_matches_clarabel_and_cvxpy_on_random_socps(rng):
+    cl, cv = ClarabelSOCP(), CvxpyParametric()
+    n_feasible = n_active = 0
+    for _ in range(300):
+        p = random_socp(rng)
+        ex, c, v = solve_exact(p), cl.solve(p), cv.solve(p)
+        assert ex.feasible == c.feasible
+        if ex.feasible:
+            n_feasible += 1
+            n_active += abs(ex.u - p.u_nom) > 1e-6
+            assert ex.u == pytest.approx(c.u, abs=1e-5)
+            assert ex.u == pytest.approx(v.u, abs=1e-4)
+            assert ex.constraint >= -1e-7 * p.scale()
+    assert n_feasible > 100 and n_active > 50  # the test exercised the cone
+
+
+def test_exact_matches_rebuilt_cvxpy(rng):
+    for _ in range(20):
+        p = random_socp(rng)
+        ex, rb = solve_exact(p), solve_cvxpy_rebuilt(p)
+        if ex.feasible:
+            assert ex.u == pytest.approx(rb.u, abs=1e-4)
+
+
+def test_exact_matches_proxsuite_on_random_qps(rng):
+    qp = ProxsuiteQP()
+    for _ in range(300):
+        p = ScalarSafetyProblem(u_nom=rng.normal() * 8, a=rng.normal() * 4, b=rng.normal() * 2,
+                                u_min=-10.0, u_max=10.0)
+        ex, px = solve_exact(p), qp.solve(p)
+        assert ex.feasible == px.feasible
+        assert ex.u == pytest.approx(px.u, abs=1e-6)
+
+
+def test_exact_is_kkt_optimal(rng):
+    """Stationarity: at an active cone the objective gradient is a non-negative multiple of the
+    constraint gradient; no feasible point nearer u_nom exists on a fine grid."""
+    for _ in range(100):
+        p = random_socp(rng)
+        sol = solve_exact(p)
+        if not sol.feasible:
+            continue
+        grid = np.linspace(p.u_min, p.u_max, 20001)
+        g = np.array([p.constraint(u) for u in grid])
+        feas = grid[g >= 0]
+        if len(feas):
+            best = feas[np.argmin(np.abs(feas - p.u_nom))]
+            assert abs(sol.u - p.u_nom) <= abs(best - p.u_nom) + 1e-3
+
+
+def test_infeasible_uses_fallback_and_never_nan():
+    R = np.array([[1.0, 0.0], [0.0, 3.0]])
+    p = ScalarSafetyProblem(u_nom=5.0, a=-50.0, b=1.0, u_min=-10, u_max=10, beta=2.0, R=R)
+    for solve in (solve_exact, ClarabelSOCP().solve, CvxpyParametric().solve):
+        sol = solve(p)
+        assert not sol.feasible
+        assert math.isfinite(sol.u) and p.u_min <= sol.u <= p.u_max
+        u_star = fallback_input(p)
+        assert sol.u == pytest.approx(u_star, abs=1e-6)
+        grid = np.linspace(-10, 10, 2001)
+        assert p.constraint(u_star) >= max(p.constraint(u) for u in grid) - 1e-6
+
+
+def test_make_solver_rejects_proxsuite_for_socp():
+    with pytest.raises(ValueError, match="proxsuite"):
+        make_solver("proxsuite", is_socp=True)

@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 
+_D2_CUTOFF = -2.0 * np.log(1e-30)  # exp(-d2 / 2) < 1e-30 beyond this
+
+
 class SquaredExponential:
     """``k(s, s') = sigma_f^2 exp(-0.5 |(s - s') / l|^2)``.
 
@@ -24,7 +27,12 @@ class SquaredExponential:
         sa = np.atleast_2d(a) / self.length_scales
         sb = np.atleast_2d(b) / self.length_scales
         d2 = (np.sum(sa * sa, 1)[:, None] + np.sum(sb * sb, 1)[None, :] - 2.0 * sa @ sb.T)
-        return self.amplitude**2 * np.exp(-0.5 * np.maximum(d2, 0.0))
+        k = np.exp(-0.5 * np.clip(d2, 0.0, None))
+        # Correlations below 1e-30 are set to exactly 0: they change nothing numerically, but
+        # left in they seed subnormal floats in the Cholesky factor and its triangular solves,
+        # which the FPU handles ~100x slower.
+        k[d2 > _D2_CUTOFF] = 0.0
+        return self.amplitude**2 * k
 
     def diag_value(self) -> float:
         """``k(s, s)`` (stationary)."""

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 
-from robot_safety.gp.kernels import ADPKernel, SquaredExponential
+from robot_safety.gp.kernels import _D2_CUTOFF, ADPKernel, SquaredExponential
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,7 @@ class ADPGaussianProcess:
         self.Z = np.zeros(0)
         self._L = np.zeros((0, 0))
         self._alpha = np.zeros(0)
+        self._fast: tuple[np.ndarray, ...] | None = None
 
     # -- hyper-parameters ---------------------------------------------------------------
     def set_amplitudes(self, amplitudes: tuple[float, float]) -> None:
@@ -113,6 +114,7 @@ class ADPGaussianProcess:
         """Replace the targets only (the factor depends on inputs alone)."""
         self.Z = np.asarray(Z, dtype=float).reshape(-1)
         self._alpha = self._solve(self.Z)
+        self._fast = None
 
     def _refactor(self) -> None:
         n = len(self.U)
@@ -123,6 +125,7 @@ class ADPGaussianProcess:
         K = self.kernel.gram(self.S, self.U) + self.noise_std**2 * np.eye(n)
         self._L = np.linalg.cholesky(K)
         self._alpha = self._solve(self.Z)
+        self._fast = None
 
     def _solve(self, rhs: np.ndarray) -> np.ndarray:
         if len(rhs) == 0:
@@ -149,6 +152,7 @@ class ADPGaussianProcess:
         self.U = np.append(self.U, u)
         self.Z = np.append(self.Z, z)
         self._alpha = self._solve(self.Z)
+        self._fast = None
 
     # -- inference ----------------------------------------------------------------------
     def _kstar(self, s: np.ndarray) -> np.ndarray:
@@ -158,15 +162,34 @@ class ADPGaussianProcess:
         k2 = self.kernel.k2(self.S, s)[:, 0] * self.U
         return np.column_stack([k1, k2])
 
+    def _prepare_fast(self) -> tuple[np.ndarray, ...]:
+        """Per-data constants of :meth:`predict`: scaled inputs, weights, inverse Gram."""
+        if self._fast is None:
+            a1, a2 = self.amplitudes[0] ** 2, self.amplitudes[1] ** 2
+            Kinv = cho_solve((self._L, True), np.eye(self.n_points))
+            W = np.column_stack([np.full(self.n_points, a1), a2 * self.U])  # k_*Y^T = r * W
+            # quadratic forms of (18): k_*Y K^-1 k_*Y^T = (r W)^T Kinv (r W)
+            self._fast = (self.S / self.length_scales, W, W.T * self._alpha[None, :], Kinv)
+        return self._fast
+
     def predict(self, s: np.ndarray) -> GPPrediction:
-        """Posterior of ``Delta(s, .)`` as an affine mean and a 2x2 variance factor."""
+        """Posterior of ``Delta(s, .)`` as an affine mean and a 2x2 variance factor.
+
+        Both ADP components share the SE correlation ``r(s*, X)``, so ``k_*Y^T = r * W`` with
+        ``W = [a_1^2, a_2^2 U]``; with ``K^-1`` kept per data set a query costs one correlation
+        row and one (N, N) x (N, 2) product.
+        """
         G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
         if self.n_points == 0:
             return GPPrediction(np.zeros(2), _chol2(G))
-        Ks = self._kstar(s)
-        mean = Ks.T @ self._alpha
-        V = solve_triangular(self._L, Ks, lower=True, check_finite=False)
-        S = G - V.T @ V
+        S_scaled, W, Walpha, Kinv = self._prepare_fast()
+        d = S_scaled - np.asarray(s, dtype=float) / self.length_scales
+        d2 = np.einsum("ij,ij->i", d, d)
+        r = np.exp(-0.5 * d2)
+        r[d2 > _D2_CUTOFF] = 0.0
+        mean = Walpha @ r
+        Ks = r[:, None] * W
+        S = G - Ks.T @ (Kinv @ Ks)
         return GPPrediction(mean, _chol2(S))
 
     def predict_batch(self, S: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -40,22 +40,30 @@ class ScalarSafetyProblem:
     beta: float = 0.0
     R: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
 
+    def __post_init__(self) -> None:
+        R = np.asarray(self.R, dtype=float)
+        object.__setattr__(self, "R", R)
+        r = R.ravel().tolist()
+        object.__setattr__(self, "_r", r)
+        object.__setattr__(self, "_qp", self.beta == 0.0 or not any(r))
+
     @property
     def is_qp(self) -> bool:
         """True when the cone term vanishes."""
-        return self.beta == 0.0 or not np.any(self.R)
+        return self._qp  # type: ignore[attr-defined, no-any-return]
 
     def constraint(self, u: float) -> float:
         """Left side ``a + b u - beta |R [1, u]|`` (>= 0 is feasible)."""
-        cone = 0.0 if self.is_qp else self.beta * math.hypot(self.R[0, 0] + self.R[0, 1] * u,
-                                                            self.R[1, 0] + self.R[1, 1] * u)
-        return self.a + self.b * u - cone
+        if self._qp:  # type: ignore[attr-defined]
+            return self.a + self.b * u
+        r00, r01, r10, r11 = self._r  # type: ignore[attr-defined]
+        return self.a + self.b * u - self.beta * math.hypot(r00 + r01 * u, r10 + r11 * u)
 
     def scale(self) -> float:
         """A magnitude for relative feasibility tolerances."""
-        return 1.0 + abs(self.a) + abs(self.b) * max(abs(self.u_min), abs(self.u_max)) + (
-            0.0 if self.is_qp else self.beta * float(np.abs(self.R).sum())
-            * max(1.0, abs(self.u_min), abs(self.u_max)))
+        umax = max(1.0, abs(self.u_min), abs(self.u_max))
+        cone = 0.0 if self._qp else self.beta * sum(map(abs, self._r))  # type: ignore[attr-defined]
+        return 1.0 + abs(self.a) + (abs(self.b) + cone) * umax
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,145 @@
+"""Timing benchmark: per-step filter time for every filter and solver backend, side by side.
+
+All cases run in one process on the same inputs, so the ratios are meaningful; medians and
+99th percentiles are reported (never asserted). The naive baseline rebuilds a cvxpy problem
+every step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from robot_safety.config import FILTER_NAMES, ScenarioConfig, load_config
+from robot_safety.filters import make_filter
+from robot_safety.plants.base import AxisState
+from robot_safety.solvers import make_solver
+from robot_safety.solvers.socp_cvxpy import solve_cvxpy_rebuilt
+
+
+@dataclass(frozen=True)
+class BenchRow:
+    """One benchmark case."""
+
+    case: str
+    median_us: float
+    p99_us: float
+    note: str = ""
+
+
+def _time(fn: Callable[[int], object], n: int, warmup: int = 50) -> tuple[float, float]:
+    for i in range(warmup):
+        fn(i)
+    out = np.empty(n)
+    for i in range(n):
+        t0 = time.perf_counter()
+        fn(i)
+        out[i] = time.perf_counter() - t0
+    return float(np.median(out) * 1e6), float(np.percentile(out, 99) * 1e6)
+
+
+def _states(n: int, rng: np.random.Generator) -> list[AxisState]:
+    x = rng.uniform(0.002, 0.012, n)
+    xd = rng.normal(0.0, 0.02, n)
+    return [AxisState(float(a), float(b), float(-1000.0 * a)) for a, b in zip(x, xd, strict=True)]
+
+
+def _load_gp(filt: object, points: int, rng: np.random.Generator) -> None:
+    res = getattr(filt, "residual", None)
+    if res is None or points <= 0:
+        return
+    S = np.column_stack([rng.uniform(0.0, 0.014, points), rng.normal(0.0, 0.02, points)])
+    U = rng.uniform(0.0, 14.0, points)
+    res.gp.set_data(S, U, rng.normal(0.0, 5.0, points))
+
+
+def run_bench(points: int = 300, steps: int = 2000, arm: bool = False,
+              cfg: ScenarioConfig | None = None) -> list[BenchRow]:
+    """Run the benchmark and return its rows."""
+    cfg = cfg or load_config("paper_case2")
+    rng = np.random.default_rng(0)
+    states = _states(steps, rng)
+    u_noms = rng.uniform(0.0, 15.0, steps)
+    rows: list[BenchRow] = []
+    problems = []
+    for name in FILTER_NAMES:
+        filt = make_filter(name, cfg, 1.0)
+        _load_gp(filt, points, rng)
+        med, p99 = _time(lambda i, f=filt: f.filter(states[i % steps], float(u_noms[i % steps])),
+                         steps)
+        solver = "exact" if filt.is_socp else ("proxsuite" if name != "none" else "-")
+        rows.append(BenchRow(f"filter {name}", med, p99,
+                             f"solver {solver}" + (f", {points} GP points" if filt.is_socp
+                                                   else "")))
+        if name == "gpracbf":
+            problems = [filt.build(states[i], float(u_noms[i])) for i in range(steps)]
+            for backend in ("clarabel", "cvxpy"):
+                cfg2 = replace(cfg, filter=replace(cfg.filter, solver=backend))
+                f2 = make_filter(name, cfg2, 1.0)
+                f2.residual = filt.residual  # type: ignore[attr-defined]
+                n = steps if backend == "clarabel" else min(steps, 300)
+                med, p99 = _time(lambda i, f=f2: f.filter(states[i % steps],
+                                                          float(u_noms[i % steps])), n, 10)
+                rows.append(BenchRow(f"filter gpracbf [{backend}]", med, p99,
+                                     f"{points} GP points"))
+    # solver backends alone, on the same gpracbf SOCP instances
+    for backend in ("exact", "clarabel", "cvxpy"):
+        solve = make_solver(backend, is_socp=True)
+        n = steps if backend != "cvxpy" else min(steps, 300)
+        med, p99 = _time(lambda i, s=solve: s(problems[i % len(problems)]), n, 10)
+        rows.append(BenchRow(f"solve SOCP [{backend}]", med, p99))
+    med, p99 = _time(lambda i: solve_cvxpy_rebuilt(problems[i % len(problems)]),
+                     min(steps, 200), 5)
+    rows.append(BenchRow("solve SOCP [cvxpy rebuilt every step]", med, p99, "naive baseline"))
+    if arm:
+        rows.extend(_arm_rows(points, steps, rng))
+    return rows
+
+
+def _arm_rows(points: int, steps: int, rng: np.random.Generator) -> list[BenchRow]:
+    from robot_safety.nominal import NominalForceController
+    from robot_safety.plants.panda import PandaPlant
+    from robot_safety.profiles import ForceProfile
+
+    cfg = load_config("panda_case2")
+    rows = []
+    profile = ForceProfile(cfg.profile)
+    for name in FILTER_NAMES:
+        plant = PandaPlant(cfg)
+        filt = make_filter(name, cfg, plant.mass)
+        _load_gp(filt, points, rng)
+        nominal = NominalForceController(cfg.nominal, cfg.sim.dt)
+        plant.reset(np.random.default_rng(1))
+        n = int(round(cfg.sim.duration / cfg.sim.dt))
+        times = np.empty(n)
+        t_start = time.perf_counter()
+        for k in range(n):
+            t0 = time.perf_counter()
+            meas = plant.measured()
+            f_des = profile(k * cfg.sim.dt)
+            u_nom = nominal.command(meas, f_des)
+            out = filt.filter(meas, u_nom)
+            plant.step(out.u)
+            filt.after_step(cfg.sim.dt)
+            nominal.update(meas, f_des, abs(out.u - u_nom) > 1e-9)
+            times[k] = time.perf_counter() - t0
+        wall = time.perf_counter() - t_start
+        rows.append(BenchRow(f"arm closed-loop step {name}", float(np.median(times) * 1e6),
+                             float(np.percentile(times, 99) * 1e6),
+                             f"10 s episode in {wall:.2f} s, real-time factor "
+                             f"{cfg.sim.duration / wall:.1f}x"))
+    return rows
+
+
+def format_bench(rows: list[BenchRow]) -> str:
+    """A table with each case's median, p99 and its ratio to the naive cvxpy baseline."""
+    naive = next((r.median_us for r in rows if "rebuilt" in r.case), float("nan"))
+    w = max(len(r.case) for r in rows)
+    lines = [f"{'case':<{w}}  {'median_us':>10}  {'p99_us':>10}  {'naive/this':>10}  note"]
+    for r in rows:
+        lines.append(f"{r.case:<{w}}  {r.median_us:>10.1f}  {r.p99_us:>10.1f}  "
+                     f"{naive / r.median_us:>10.1f}  {r.note}")
+    return "\n".join(lines)

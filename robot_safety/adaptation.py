@@ -61,9 +61,28 @@ class ParameterEstimator:
                 f"least {need:g}, raise adaptation.h_r0, or narrow theta_min/theta_max"
             )
 
-    def lam(self, dh_dtheta: np.ndarray) -> np.ndarray:
-        """``lambda(s, theta_hat) = theta_hat - Gamma (dh/dtheta)^T`` (eq. 12), shape (2,)."""
-        return self.theta - self.gamma * dh_dtheta
+    def active_gain(self, lF: np.ndarray) -> np.ndarray:
+        """Diagonal of ``P Gamma``: ``Gamma`` with the components the projection freezes zeroed.
+
+        A component is frozen when ``theta_hat`` sits on a face of ``Theta`` and the update law
+        (26) points out of it.
+        """
+        rate = self.rate(lF)
+        frozen = ((self.theta <= self.theta_min) & (rate < 0.0)) | (
+            (self.theta >= self.theta_max) & (rate > 0.0))
+        return np.where(frozen, 0.0, self.gamma)
+
+    def lam(self, dh_dtheta: np.ndarray, lF: np.ndarray | None = None) -> np.ndarray:
+        """``lambda = theta_hat - P Gamma (dh/dtheta)^T`` (eq. 12), shape (2,).
+
+        ``P`` is the projection's (see :meth:`active_gain`; identity when ``lF`` is None): the
+        term ``-Gamma dh/dtheta^T`` of (12) exists to cancel ``dh/dtheta theta_hat_dot`` in
+        (32)-(33), so it must use the update that is actually applied. For a frozen component
+        the remaining term ``-(L_F h)_i theta~_i`` of the proof is non-negative (the update
+        pointed outward, towards ``theta*``'s side of the face), so the guarantee survives.
+        """
+        gain = self.gamma if lF is None else self.active_gain(lF)
+        return self.theta - gain * dh_dtheta
 
     def rate(self, lF: np.ndarray) -> np.ndarray:
         """Update law (26): ``-Gamma (L_F h)^T``, shape (2,)."""
@@ -72,6 +91,45 @@ class ParameterEstimator:
     def update(self, lF: np.ndarray, dt: float) -> None:
         """One Euler step of (26) followed by the projection onto ``Theta``."""
         self.theta = np.clip(self.theta + dt * self.rate(lF), self.theta_min, self.theta_max)
+
+    def identify(self, phi: np.ndarray, f_meas: np.ndarray, tolerance: float) -> bool:
+        """Set-membership identification (Lopez et al.): shrink ``Theta`` to fit the data.
+
+        The new box bounds ``{theta in Theta : |f_meas + theta^T phi| <= tolerance}`` over the
+        given samples.
+
+        Each bound of the box is one linear program (scipy's HiGHS). When the samples admit no
+        parameter in ``Theta`` — the model structure cannot explain the data, e.g. a
+        Hunt-Crossley surface seen through a Kelvin-Voigt model — nothing is shrunk.
+
+        Args:
+            phi: regressors ``[x, xdot]`` of contact samples, shape (N, 2).
+            f_meas: measured forces [N], shape (N,).
+            tolerance: noise and model-error bound [N].
+
+        Returns:
+            Whether ``Theta`` was updated.
+        """
+        from scipy.optimize import linprog
+
+        phi = np.asarray(phi, dtype=float).reshape(-1, 2)
+        f_meas = np.asarray(f_meas, dtype=float).reshape(-1)
+        if len(f_meas) == 0:
+            return False
+        A = np.vstack([phi, -phi])
+        b = np.concatenate([tolerance - f_meas, tolerance + f_meas])
+        bounds = list(zip(self.theta_min, self.theta_max, strict=True))
+        lo, hi = self.theta_min.copy(), self.theta_max.copy()
+        for i in range(2):
+            for sign, out in ((1.0, lo), (-1.0, hi)):
+                c = np.zeros(2)
+                c[i] = sign
+                res = linprog(c, A_ub=A, b_ub=b, bounds=bounds, method="highs")
+                if res.status != 0:
+                    return False
+                out[i] = res.x[i]
+        self.shrink(lo, hi)
+        return True
 
     def shrink(self, theta_min: np.ndarray, theta_max: np.ndarray) -> None:
         """Set-membership identification: intersect ``Theta`` with a new box (never grow it)."""

@@ -84,22 +84,6 @@ def _progress(line: str) -> None:
     print(f"  {line}", file=sys.stderr, flush=True)
 
 
-def _table(summary: dict) -> str:
-    cols = [("filter", 8), ("viol", 6), ("max_viol_N", 10), ("min_margin_N", 12),
-            ("constr_margin_N", 15), ("rmse_N", 7), ("infeas", 6), ("episodes", 8),
-            ("gp_sigma", 8), ("filter_us", 9)]
-    lines = ["  ".join(f"{c:>{w}}" for c, w in cols)]
-    for name, e in summary["filters"].items():
-        def num(v: object, fmt: str) -> str:
-            return "-" if v is None else format(v, fmt)
-        row = [name, str(e["violations"]), num(e["max_violation_N"], ".3f"),
-               num(e["min_margin_N"], ".3f"), num(e["constrained_mean_margin_N"], ".3f"),
-               num(e["force_rmse_N"], ".3f"), str(e["infeasible_steps"]), str(e["episodes"]),
-               num(e.get("gp_sigma_mean"), ".3f"), num(e["filter_time_us"]["median"], ".1f")]
-        lines.append("  ".join(f"{v:>{w}}" for v, (_, w) in zip(row, cols, strict=True)))
-    return "\n".join(lines)
-
-
 def _cmd_list() -> int:
     print("bundled configs:")
     for name, path in bundled_configs().items():
@@ -112,6 +96,7 @@ def _cmd_list() -> int:
 
 
 def _cmd_scenario(args: argparse.Namespace) -> int:
+    from robot_safety.report import format_table
     from robot_safety.runner import default_out_dir, run_scenario
 
     cfg = load_config(args.config, args.overrides)
@@ -123,8 +108,8 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     print(f"{cfg.scenario} ({cfg.plant}, barrier={cfg.filter.barrier}): "
           f"{', '.join(filters)} -> {out}", flush=True)
     summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress)
-    print(_table(summary))
-    print(f"wrote {out / 'summary.json'}")
+    print(format_table(summary))
+    print(f"wrote {out / 'summary.json'} and {out / 'report.html'}")
     return 0
 
 

@@ -125,7 +125,9 @@ class AdaptationConfig:
     theta_max: list[float] = _f([1200.0, 30.0], doc="upper corner of the parameter box Theta",
                                 length=2)
     h_r0: float = _f(2.0, doc="h_r level of condition (27) [N]", gt=0.0)
-    smid: bool = _f(False, doc="set-membership identification shrinking vartheta")
+    smid: bool = _f(False, doc="set-membership identification shrinking Theta (and vartheta)")
+    smid_tolerance: float = _f(0.1, doc="SMID bound on |f_meas - model force| [N]", gt=0.0)
+    smid_period: int = _f(250, doc="control steps between SMID updates", ge=10)
 
 
 @dataclass(frozen=True)

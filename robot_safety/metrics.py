@@ -47,6 +47,8 @@ def summarize(run: RunResult, f_limit: float) -> dict[str, object]:
     ]
     out["infeasible_steps_all_episodes"] = int(sum(np.sum(~ep.trajectory["feasible"])
                                                    for ep in run.episodes))
+    out["violations_all_episodes"] = int(sum(np.sum(ep.trajectory["f_true"] < f_limit)
+                                             for ep in run.episodes))
     out.update(run.final.counters)
     if "theta_hat" in final and final["theta_hat"].ndim == 2:
         out["theta_hat_final"] = final["theta_hat"][-1].tolist()

@@ -68,7 +68,8 @@ LEGEND = (
     "standard deviation of the learned barrier-rate residual along the reported episode [N/s], "
     "and the multiplier β of σ in the filter's robust GP bound. "
     "<b>torque-sat.</b> / <b>vel.-lim.</b> (arm only): steps where the joint torques saturated "
-    "or a joint velocity limit acted. "
+    "or a joint velocity limit acted. Amber: a non-zero count of infeasible, saturated or "
+    "limited steps. "
     "<b>filter / step time</b>: wall-clock time of the safety filter alone and of a whole "
     "control step [µs], median and 99th percentile (machine dependent)."
 )
@@ -100,9 +101,11 @@ h3 { font-size: 15px; margin: 18px 0 6px; }
           border-left: 3px solid var(--line); padding: 8px 14px; margin: 10px 0 0; }
 .scroll { overflow-x: auto; }
 table { border-collapse: collapse; font-size: 13.5px; }
-th, td { padding: 5px 9px; border-bottom: 1px solid var(--line); white-space: nowrap; }
+th, td { padding: 5px 8px; border-bottom: 1px solid var(--line); white-space: nowrap; }
 th { background: var(--head); font-weight: 600; text-align: right; vertical-align: bottom;
-     line-height: 1.25; }
+     line-height: 1.25; white-space: normal; }
+th.group { text-align: center; border-bottom: 1px solid #c3c9d4; padding-bottom: 2px; }
+th.sub { font-weight: 500; }
 th .unit { display: block; color: var(--muted); font-weight: 400; font-size: 11.5px; }
 td { text-align: right; font-variant-numeric: tabular-nums;
      font-family: "JetBrains Mono", "DejaVu Sans Mono", Menlo, Consolas, monospace;
@@ -113,20 +116,21 @@ table.summary tr.violating td { background: var(--bad); }
 table.summary tr.violating td.name { border-left: 5px solid var(--bad-edge); }
 table.summary tr.safe td { background: var(--ok); }
 table.summary tr.safe td.name { border-left: 5px solid var(--ok-edge); }
+table.summary tr.unknown td.name { border-left: 5px solid #9aa3b2; }
 table.summary tr.violating td.viol { color: var(--bad-edge); font-weight: 700; }
 table.summary tr.best td.constrained { background: var(--best); font-weight: 700;
                                        outline: 2px solid #e0b400; outline-offset: -2px; }
 td.warn { color: var(--warn); font-weight: 700; }
-.badge { display: inline-block; font: 600 11px/1.6 inherit; font-family: "Inter", "Segoe UI",
-         Arial, sans-serif; padding: 0 7px; margin-left: 8px; border-radius: 9px;
-         vertical-align: 1px; }
+.badge { display: inline-block; font-weight: 600; font-size: 11.5px; line-height: 1.6;
+         font-family: "Inter", "Segoe UI", Arial, sans-serif; padding: 0 7px; margin-left: 8px;
+         border-radius: 9px; vertical-align: 1px; }
 .badge.bad { background: var(--bad-edge); color: #fff; }
 .badge.ok { background: var(--ok-edge); color: #fff; }
 .badge.best { background: #e0b400; color: #222; }
 .muted { color: var(--muted); }
 .note { color: var(--muted); font-size: 12.5px; margin: 6px 0 0; }
 table.log td.text { text-align: left; font-family: inherit; }
-figure { margin: 14px 0 22px; }
+figure { margin: 14px 0 22px; display: flex; flex-direction: column; align-items: center; }
 figure img { display: block; max-width: 100%; height: auto; border: 1px solid var(--line);
              border-radius: 4px; }
 figcaption { color: var(--muted); font-size: 13px; margin-top: 5px; }
@@ -148,6 +152,8 @@ class Column:
         text: plain-text column heading.
         fmt: format spec of a float value, e.g. ``".3f"``.
         optional: shown only if at least one filter has the key.
+        group: HTML heading spanning consecutive columns of the same group ("" for none).
+        in_text: also shown by :func:`format_table`.
     """
 
     key: str
@@ -156,6 +162,8 @@ class Column:
     text: str
     fmt: str
     optional: bool = False
+    group: str = ""
+    in_text: bool = True
 
 
 COLUMNS = (
@@ -172,17 +180,26 @@ COLUMNS = (
     Column("beta", "β", "", "beta", ".3g", optional=True),
     Column("torque_saturated_steps", "torque-sat.", "steps", "tau_sat", "d", optional=True),
     Column("velocity_limit_steps", "vel.-lim.", "steps", "vel_lim", "d", optional=True),
-    Column("filter_time_us.median", "filter time", "median µs", "filter_us", ".1f"),
-    Column("filter_time_us.p99", "filter time", "p99 µs", "filter_p99", ".1f"),
-    Column("step_time_us.median", "step time", "median µs", "step_us", ".1f"),
+    Column("filter_time_us.median", "median", "µs", "filter_us", ".1f", group="filter time"),
+    Column("filter_time_us.p99", "p99", "µs", "filter_p99", ".1f", group="filter time",
+           in_text=False),
+    Column("step_time_us.median", "median", "µs", "step_us", ".1f", group="step time"),
 )
 """The summary table's columns, in order."""
+
+_WARN_KEYS = {
+    "infeasible_steps": "infeasible_steps_all_episodes",
+    "torque_saturated_steps": "torque_saturated_steps",
+    "velocity_limit_steps": "velocity_limit_steps",
+}
+"""Summary cells shown in amber when their count (or the paired count) is non-zero."""
 
 _LOG_LABELS = {
     "episode": "episode", "steps": "steps", "stop_reason": "stop reason",
     "violations": "violations", "infeasible_steps": "infeasible",
     "torque_saturated_steps": "torque-sat.", "velocity_limit_steps": "vel.-lim.",
-    "gp_points_added": "GP points added", "gp_sigma_mean": "GP mean σ [N/s]",
+    "gp_points_added": "GP points added", "gp_sigma_mean": "σ after learning [N/s]",
+    "gp_amplitude_1": "GP amplitude 1", "gp_amplitude_2": "GP amplitude 2",
 }
 """Headings of known episode-log keys; other keys are shown under their own name."""
 
@@ -254,9 +271,17 @@ def _columns(filters: Mapping[str, Mapping[str, Any]]) -> list[Column]:
 
 
 def is_violating(entry: Mapping[str, Any]) -> bool:
-    """Whether a filter's entry reports violations > 0 (unknown counts as not violating)."""
+    """Whether a filter's entry reports violations > 0 (an unknown count is not violating)."""
     v = _number(entry.get("violations"))
     return v is not None and v > 0
+
+
+def safety_status(entry: Mapping[str, Any]) -> str:
+    """``"violating"`` (violations > 0), ``"safe"`` (violations == 0) or ``"unknown"``."""
+    v = _number(entry.get("violations"))
+    if v is None:
+        return "unknown"
+    return "violating" if v > 0 else "safe"
 
 
 def best_filter(summary: Mapping[str, Any]) -> str | None:
@@ -298,10 +323,12 @@ def format_table(summary: Mapping[str, Any]) -> str:
     """The summary as an aligned plain-text table, one line per filter under a header.
 
     The first line is the header (``summary.json`` key names, shortened), the second a rule,
-    then one line per filter. The ``status`` column reads ``VIOLATED`` for a filter with
-    violations and ``safe`` otherwise; ``*`` marks the least conservative safe filter (see
-    :func:`best_filter`). Infeasible steps over all episodes follow in brackets when they differ
-    from the reported episode's.
+    then one line per filter, in the summary's order. The ``status`` column reads ``VIOLATED``
+    for a filter with violations and ``safe`` otherwise; ``*`` marks the least conservative
+    safe filter (see :func:`best_filter`), explained by a last footnote line that is present
+    only then. Infeasible steps over all episodes follow in brackets when they differ from the
+    reported episode's. Columns are those of the HTML report without the filter-time p99;
+    optional ones (GP, arm) only when some filter has them.
 
     Args:
         summary: the ``summary.json`` dict (missing keys and ``None`` are shown as "—").
@@ -310,12 +337,12 @@ def format_table(summary: Mapping[str, Any]) -> str:
         The table, without a trailing newline.
     """
     filters = _filters(summary)
-    cols = _columns(filters)
+    cols = [c for c in _columns(filters) if c.in_text]
     best = best_filter(summary)
     header = ["filter", "status", *(c.text for c in cols)]
     rows = []
     for name, entry in filters.items():
-        status = "VIOLATED" if is_violating(entry) else "safe"
+        status = {"violating": "VIOLATED", "safe": "safe"}.get(safety_status(entry), MISSING)
         if name == best:
             status += " *"
         rows.append([name, status, *(_cell_text(entry, c) for c in cols)])
@@ -328,6 +355,8 @@ def format_table(summary: Mapping[str, Any]) -> str:
 
     lines = [line(header), "  ".join("-" * w for w in widths)]
     lines += [line(r) for r in rows]
+    if best is not None:
+        lines.append("* least conservative safe filter: smallest constr_margin_N with viol 0")
     return "\n".join(lines)
 
 
@@ -390,33 +419,56 @@ def _verdict_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str,
     return f"<p class=\"verdict\">{'; '.join(parts)}.</p>\n"
 
 
+def _summary_head_html(cols: list[Column]) -> str:
+    """Two heading rows: grouped columns share a spanning heading over their own labels."""
+    def label(c: Column) -> str:
+        return f"{_esc(c.label)}<span class=\"unit\">{_esc(c.unit) or '&nbsp;'}</span>"
+
+    top = ["<th class=\"name\" rowspan=\"2\">filter</th>"]
+    sub = []
+    i = 0
+    while i < len(cols):
+        c = cols[i]
+        if not c.group:
+            top.append(f"<th rowspan=\"2\">{label(c)}</th>")
+            i += 1
+            continue
+        n = 1
+        while i + n < len(cols) and cols[i + n].group == c.group:
+            n += 1
+        top.append(f"<th class=\"group\" colspan=\"{n}\">{_esc(c.group)}</th>")
+        sub += [f"<th class=\"sub\">{label(g)}</th>" for g in cols[i:i + n]]
+        i += n
+    rows = f"<tr>{''.join(top)}</tr>"
+    if sub:
+        rows += f"<tr>{''.join(sub)}</tr>"
+    return rows
+
+
 def _summary_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str, Any]]) -> str:
     cols = _columns(filters)
     best = best_filter(summary)
-    head = "".join(
-        f"<th>{_esc(c.label)}<span class=\"unit\">{_esc(c.unit) or '&nbsp;'}</span></th>"
-        for c in cols)
+    head = _summary_head_html(cols)
     rows = []
     for name, entry in filters.items():
-        violating = is_violating(entry)
-        classes = ["violating" if violating else "safe"] + (["best"] if name == best else [])
-        badge = ("<span class=\"badge bad\">violated</span>" if violating
-                 else "<span class=\"badge ok\">safe</span>")
+        status = safety_status(entry)
+        classes = [status] + (["best"] if name == best else [])
+        badge = {"violating": "<span class=\"badge bad\">violated</span>",
+                 "safe": "<span class=\"badge ok\">safe</span>"}.get(status, "")
         if name == best:
             badge += "<span class=\"badge best\">least conservative</span>"
         cells = [f"<td class=\"name\">{_esc(name)}{badge}</td>"]
         for c in cols:
             css = {"violations": "viol", "constrained_mean_margin_N": "constrained"}.get(c.key, "")
-            if c.key.startswith("infeasible") and (_number(entry.get(c.key)) or _number(
-                    entry.get("infeasible_steps_all_episodes"))):
+            if c.key in _WARN_KEYS and (_number(entry.get(c.key)) or _number(
+                    entry.get(_WARN_KEYS[c.key]))):
                 css = "warn"
             attr = f" class=\"{css}\"" if css else ""
             cells.append(f"<td{attr}>{_esc(_cell_text(entry, c))}</td>")
         rows.append(f"<tr class=\"{' '.join(classes)}\" data-filter=\"{_esc(name)}\">"
                     + "".join(cells) + "</tr>")
     return ("<div class=\"scroll\"><table class=\"summary\">\n"
-            f"<thead><tr><th class=\"name\">filter<span class=\"unit\">&nbsp;</span></th>{head}"
-            "</tr></thead>\n<tbody>\n" + "\n".join(rows) + "\n</tbody></table></div>\n")
+            f"<thead>{head}</thead>\n<tbody>\n" + "\n".join(rows) + "\n</tbody></table></div>\n")
 
 
 def _is_learning(entry: Mapping[str, Any]) -> bool:
@@ -450,7 +502,7 @@ def _episode_logs_html(filters: Mapping[str, Mapping[str, Any]]) -> str:
                                     "gp_points_added") or k.endswith("_steps") else ".4g")
                 text = format_value(value, fmt)
                 css = "text" if isinstance(value, str) else ""
-                if k == "violations" and (_number(value) or 0) > 0:
+                if (k == "violations" or k in _WARN_KEYS) and (_number(value) or 0) > 0:
                     css = "warn"
                 attr = f" class=\"{css}\"" if css else ""
                 cells.append(f"<td{attr}>{_esc(text)}</td>")
@@ -514,12 +566,12 @@ def render_report(summary: Mapping[str, Any], out_dir: Path) -> str:
     body = [
         _header_html(summary, filters),
         _verdict_html(summary, filters),
-        f"<p class=\"legend\">{LEGEND}</p>\n",
         "<h2>Summary</h2>\n",
         _summary_html(summary, filters),
         "<p class=\"note\">Red rows: at least one violation; green: none. Highlighted cell: "
         "the smallest constrained mean margin among the filters without violations. Infeasible "
         "in brackets: over all episodes.</p>\n",
+        f"<p class=\"legend\">{LEGEND}</p>\n",
         _plots_html(out_dir),
         _episode_logs_html(filters),
         _files_html(out_dir, filters),

@@ -14,6 +14,7 @@ from robot_safety.filters import make_filter
 from robot_safety.metrics import summarize
 from robot_safety.output import trajectory_arrays, write_json, write_trajectory
 from robot_safety.plots import plot_force, plot_gp, plot_margin
+from robot_safety.report import write_report
 from robot_safety.sim import RunResult, make_plant, run_filter
 
 log = logging.getLogger(__name__)
@@ -72,9 +73,9 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
         if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
             from robot_safety.replay import write_replay
 
-            entry["replay"] = str(write_replay({name: arrays}, fdir / "replay.html",
-                                               fps=cfg.replay.fps,
-                                               title=f"{cfg.scenario}: {name}"))
+            write_replay({name: arrays}, fdir / "replay.html", fps=cfg.replay.fps,
+                         title=f"{cfg.scenario}: {name}")
+            entry["replay"] = f"{name}/replay.html"
         summary["filters"][name] = entry
         trajs[name] = arrays
         write_json(out_dir / "summary.json", summary)
@@ -88,8 +89,10 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
         if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
             from robot_safety.replay import write_replay
 
-            summary["compare_replay"] = str(write_replay(trajs, out_dir / "replay.html",
-                                                         fps=cfg.replay.fps,
-                                                         title=cfg.scenario))
+            write_replay(trajs, out_dir / "replay.html", fps=cfg.replay.fps, title=cfg.scenario)
+            summary["compare_replay"] = "replay.html"
         write_json(out_dir / "summary.json", summary)
+    summary["report"] = "report.html"
+    write_report(summary, out_dir)
+    write_json(out_dir / "summary.json", summary)
     return summary

@@ -53,3 +53,31 @@ def test_smid_shrink_never_grows():
     est.shrink(np.array([950.0, 0.0]), np.array([1300.0, 25.0]))
     np.testing.assert_allclose(est.theta_min, [950.0, 5.0])
     np.testing.assert_allclose(est.theta_max, [1200.0, 25.0])
+
+
+def test_projection_consistent_lambda_freezes_only_pushed_out_components():
+    est = make()
+    est.theta = np.array([900.0, 20.0])  # on the lower k face
+    lF = np.array([0.1, 0.0])  # (26) would push k_hat further down (rate < 0)
+    np.testing.assert_allclose(est.active_gain(lF), [0.0, 3e4])
+    np.testing.assert_allclose(est.active_gain(-lF), [3e4, 3e4])  # pointing inward: free
+    dh = np.array([-0.01, -0.02])
+    np.testing.assert_allclose(est.lam(dh, lF), [900.0, 20.0 + 3e4 * 0.02])
+
+
+def test_set_membership_identification_shrinks_to_consistent_parameters(rng):
+    from robot_safety.contact import HuntCrossley, KelvinVoigt
+
+    est = make()
+    phi = np.column_stack([rng.uniform(0.001, 0.01, 200), rng.normal(0, 0.02, 200)])
+    kv = KelvinVoigt(1000.0, 10.0)
+    f = np.array([kv.force(x, xd) for x, xd in phi]) + rng.normal(0, 0.01, 200)
+    assert est.identify(phi, f, tolerance=0.05)
+    assert est.theta_min[0] <= 1000.0 <= est.theta_max[0]
+    assert est.theta_min[1] <= 10.0 <= est.theta_max[1]
+    assert est.vartheta[0] < 30.0  # was 300
+    hc = HuntCrossley(1080.0, 20.0, 1.2)
+    est2 = make()
+    f2 = np.array([hc.force(x, xd) for x, xd in phi])
+    assert not est2.identify(phi, f2, tolerance=0.05)  # no Kelvin-Voigt explains it
+    np.testing.assert_allclose(est2.vartheta, [300.0, 25.0])

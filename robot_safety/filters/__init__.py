@@ -7,7 +7,7 @@ import numpy as np
 from robot_safety.adaptation import ParameterEstimator
 from robot_safety.barrier import ContactForceBarrier
 from robot_safety.config import FILTER_NAMES, ScenarioConfig
-from robot_safety.filters.acbf import ACBF
+from robot_safety.filters.acbf import ACBF, SMIDSettings
 from robot_safety.filters.base import BarrierFilter, FilterOutput, SafetyFilter, StepRecord
 from robot_safety.filters.cbf import CBF
 from robot_safety.filters.gp_residual import GPResidual
@@ -27,6 +27,8 @@ def make_filter(name: str, cfg: ScenarioConfig, mass: float) -> SafetyFilter:
     theta0 = np.array([cfg.contact.model.k, cfg.contact.model.b])
     fc = cfg.filter
     common = dict(u_min=fc.u_min, u_max=fc.u_max, solver=fc.solver)
+    ad = cfg.adaptation
+    smid = SMIDSettings(ad.smid_tolerance, ad.smid_period) if ad.smid else None
 
     def estimator() -> ParameterEstimator:
         a = cfg.adaptation
@@ -41,14 +43,15 @@ def make_filter(name: str, cfg: ScenarioConfig, mass: float) -> SafetyFilter:
     if name == "cbf":
         return CBF(barrier, theta0, fc.alpha, **common)
     if name == "acbf":
-        return ACBF(barrier, estimator(), fc.acbf_alpha, **common)
+        return ACBF(barrier, estimator(), fc.acbf_alpha, smid=smid, **common)
     if name == "racbf":
-        return RaCBF(barrier, estimator(), fc.alpha, h_r0=cfg.adaptation.h_r0, **common)
+        return RaCBF(barrier, estimator(), fc.alpha, h_r0=cfg.adaptation.h_r0, smid=smid,
+                     **common)
     if name == "gpcbf":
         return GPCBF(barrier, theta0, fc.alpha, residual=residual(), **common)
     if name == "gpracbf":
         return GPRaCBF(barrier, estimator(), fc.alpha, h_r0=cfg.adaptation.h_r0,
-                       residual=residual(), **common)
+                       residual=residual(), smid=smid, **common)
     raise ValueError(f"unknown filter '{name}' (allowed: {', '.join(FILTER_NAMES)})")
 
 

@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from robot_safety.adaptation import ParameterEstimator
 from robot_safety.barrier import BarrierTerms, ContactForceBarrier
-from robot_safety.filters.base import BarrierFilter
+from robot_safety.filters.base import BarrierFilter, FilterOutput
+from robot_safety.plants.base import AxisState
+
+
+@dataclass(frozen=True)
+class SMIDSettings:
+    """Set-membership identification: tolerance [N] and period [control steps]."""
+
+    tolerance: float
+    period: int
 
 
 class ACBF(BarrierFilter):
@@ -21,9 +32,15 @@ class ACBF(BarrierFilter):
     name = "acbf"
 
     def __init__(self, barrier: ContactForceBarrier, estimator: ParameterEstimator,
-                 alpha: float, u_min: float, u_max: float, solver: str = "auto") -> None:
+                 alpha: float, u_min: float, u_max: float, solver: str = "auto",
+                 smid: SMIDSettings | None = None) -> None:
         super().__init__(barrier, estimator.theta0, alpha, u_min, u_max, solver)
         self.estimator = estimator
+        self.smid = smid
+        self._smid_phi: list[tuple[float, float]] = []
+        self._smid_f: list[float] = []
+        self.smid_updates = 0
+        self.smid_rejected = 0
 
     @property
     def theta_hat(self) -> np.ndarray:
@@ -31,15 +48,35 @@ class ACBF(BarrierFilter):
         return self.estimator.theta
 
     def lam(self, terms: BarrierTerms) -> np.ndarray:
-        """``theta_hat - Gamma (dh/dtheta)^T`` (eq. 12)."""
-        return self.estimator.lam(terms.dh_dtheta)
+        """``theta_hat - P Gamma (dh/dtheta)^T`` (eq. 12 with the projection's ``P``)."""
+        return self.estimator.lam(terms.dh_dtheta, terms.lF)
+
+    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+        """Solve the QP; collect contact samples for set-membership identification."""
+        if self.smid is not None and meas.x > 0.0:
+            self._smid_phi.append((meas.x, meas.xdot))
+            self._smid_f.append(meas.f)
+        return super().filter(meas, u_nom)
 
     def after_step(self, dt: float) -> None:
-        """Update law (26) at the state of the step just taken, then projection."""
+        """Update law (26) at the state of the step just taken, then projection; SMID."""
         if self._terms is not None:
             self.estimator.update(self._terms.lF, dt)
+        if self.smid is not None and len(self._smid_f) >= self.smid.period:
+            ok = self.estimator.identify(np.array(self._smid_phi), np.array(self._smid_f),
+                                         self.smid.tolerance)
+            self.smid_updates += ok
+            self.smid_rejected += not ok
+            self._smid_phi.clear()
+            self._smid_f.clear()
 
     def stats(self) -> dict[str, object]:
         """Final estimate and the parameter box."""
-        return {"theta_hat_final": self.estimator.theta.tolist(),
-                "vartheta": self.estimator.vartheta.tolist()}
+        out: dict[str, object] = {"theta_hat_final": self.estimator.theta.tolist(),
+                                  "vartheta": self.estimator.vartheta.tolist()}
+        if self.smid is not None:
+            out.update({"smid_updates": self.smid_updates,
+                        "smid_rejected_batches": self.smid_rejected,
+                        "theta_box_final": [self.estimator.theta_min.tolist(),
+                                            self.estimator.theta_max.tolist()]})
+        return out

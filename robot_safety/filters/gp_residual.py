@@ -108,7 +108,7 @@ class GPResidual:
         oracle = self.cfg.data == "oracle"
         W = 1 if oracle else self.cfg.rate_window
         if len(records) < W + 2 or room <= 0:
-            return {"gp_points_added": 0.0}
+            return {"gp_points_added": 0}
         src = [(r.s_true, r.f_true) if oracle else (r.s_meas, r.f_meas) for r in records]
         phi = np.array([p for p, _ in src])
         f = np.array([v for _, v in src])
@@ -145,7 +145,8 @@ class GPResidual:
             self.retarget(theta_ref)
         self._update_beta()
         _, sd_after = self.gp.predict_batch(S, U)
-        return {"gp_points_added": float(len(chosen)), "gp_sigma_mean": float(np.mean(sd_after)),
+        return {"gp_points_added": len(chosen),
+                "gp_sigma_candidates_after": float(np.mean(sd_after)),
                 "gp_amplitude_1": self.gp.amplitudes[0], "gp_amplitude_2": self.gp.amplitudes[1]}
 
     def _update_beta(self) -> None:

@@ -6,6 +6,7 @@ import numpy as np
 
 from robot_safety.adaptation import ParameterEstimator
 from robot_safety.barrier import ContactForceBarrier
+from robot_safety.filters.acbf import SMIDSettings
 from robot_safety.filters.gp_residual import GPResidual
 from robot_safety.filters.gpcbf import GPTermsMixin
 from robot_safety.filters.racbf import RaCBF
@@ -22,8 +23,8 @@ class GPRaCBF(GPTermsMixin, RaCBF):
 
     def __init__(self, barrier: ContactForceBarrier, estimator: ParameterEstimator,
                  alpha: float, u_min: float, u_max: float, h_r0: float, residual: GPResidual,
-                 solver: str = "auto") -> None:
-        super().__init__(barrier, estimator, alpha, u_min, u_max, h_r0, solver)
+                 solver: str = "auto", smid: SMIDSettings | None = None) -> None:
+        super().__init__(barrier, estimator, alpha, u_min, u_max, h_r0, solver, smid)
         self.residual = residual
 
     def theta_ref(self) -> np.ndarray:

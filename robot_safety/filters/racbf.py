@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from robot_safety.adaptation import ParameterEstimator
 from robot_safety.barrier import ContactForceBarrier
-from robot_safety.filters.acbf import ACBF
+from robot_safety.filters.acbf import ACBF, SMIDSettings
 
 
 class RaCBF(ACBF):
@@ -20,9 +20,9 @@ class RaCBF(ACBF):
 
     def __init__(self, barrier: ContactForceBarrier, estimator: ParameterEstimator,
                  alpha: float, u_min: float, u_max: float, h_r0: float,
-                 solver: str = "auto") -> None:
+                 solver: str = "auto", smid: SMIDSettings | None = None) -> None:
         estimator.check_condition(h_r0)
-        super().__init__(barrier, estimator, alpha, u_min, u_max, solver)
+        super().__init__(barrier, estimator, alpha, u_min, u_max, solver, smid)
 
     def tightening(self) -> float:
         """``0.5 vartheta^T Gamma^-1 vartheta`` (eq. 9), shrinking if SMID shrinks Theta."""

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 _D2_CUTOFF = -2.0 * np.log(1e-30)  # exp(-d2 / 2) < 1e-30 beyond this
 
 

@@ -4,30 +4,17 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from robot_safety.config import ScenarioConfig
+from robot_safety.fileio import write_atomic, write_text_atomic
 from robot_safety.sim import RunResult
 
 ADAPTIVE = {"acbf", "racbf", "gpracbf"}
 GP_FILTERS = {"gpcbf", "gpracbf"}
-
-
-def _atomic_write(path: Path, write: Any, suffix: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _jsonable(obj: Any) -> Any:
@@ -51,10 +38,7 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
     """Write JSON atomically (NaN/inf become null: the file is always valid JSON)."""
     text = json.dumps(_jsonable(data), indent=2, allow_nan=False) + "\n"
 
-    def write(tmp: str) -> None:
-        Path(tmp).write_text(text, encoding="utf-8")
-
-    _atomic_write(path, write, ".json")
+    write_text_atomic(path, text)
 
 
 def trajectory_arrays(run: RunResult, cfg: ScenarioConfig) -> dict[str, np.ndarray]:
@@ -80,4 +64,4 @@ def write_trajectory(path: Path, arrays: dict[str, np.ndarray]) -> None:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
 
-    _atomic_write(path, write, ".npz")
+    write_atomic(path, write)

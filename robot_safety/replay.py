@@ -58,6 +58,7 @@ from meshcat.commands import SetAnimation, SetObject, SetProperty, SetTransform
 from meshcat.path import Path as MeshcatPath
 
 from robot_safety.errors import InputError
+from robot_safety.fileio import write_text_atomic
 from robot_safety.robot import load_panda_arm
 
 logger = logging.getLogger(__name__)
@@ -267,13 +268,7 @@ def write_replay(trajectories: Mapping[str, Mapping[str, np.ndarray]], out_path:
     page = _render_page(scene, trajs, title, float(fps))
 
     out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_path.with_name(f".{out_path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        tmp.write_text(page, encoding="utf-8")
-        tmp.replace(out_path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_text_atomic(out_path, page)
     logger.info("wrote replay %s (%d trajectories, %.1f MB)", out_path, len(trajs),
                 out_path.stat().st_size / 1e6)
     return out_path

@@ -16,13 +16,13 @@ import base64
 import html
 import logging
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
+
+from robot_safety.fileio import write_text_atomic
 
 log = logging.getLogger(__name__)
 
@@ -584,18 +584,6 @@ def render_report(summary: Mapping[str, Any], out_dir: Path) -> str:
             + "".join(body) + "</main>\n</body>\n</html>\n")
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".html")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_report(summary: Mapping[str, Any], out_dir: Path) -> Path:
     """Write ``out_dir/report.html``, the self-contained report of a run or compare.
 
@@ -610,7 +598,7 @@ def write_report(summary: Mapping[str, Any], out_dir: Path) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "report.html"
-    _write_text_atomic(path, render_report(summary, out_dir))
+    write_text_atomic(path, render_report(summary, out_dir))
     log.info("wrote %s", path)
     return path
 

@@ -67,3 +67,19 @@ def test_run_writes_contract_files(tmp_path):
     np.testing.assert_allclose(tr["margin"], tr["f_true"] + 8.0)
     assert e["violations"] == int(np.sum(tr["f_true"] < -8.0))
     assert (out / "racbf" / "force.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("panda.plane.normal=[0.0, 0.0, 0.0]", "panda.plane.normal has zero length"),
+    ("panda.plane.point=[0.0, 0.0, 0.02]", "panda.plane"),
+    ("f_limit=8.0", "f_limit"),
+    ("panda.frame=\"panda_hand_tcpp\"", "did you mean 'panda_hand_tcp'"),
+    ("panda.q0=[0.0, 0.2, 0.0, 0.5, 0.0, 2.4, 0.785]", "panda.q0[3]"),
+])
+def test_bad_arm_scenario_fails_before_simulating(override, needle, tmp_path):
+    out = tmp_path / "out"
+    r = cli("compare", "panda_case2", "--set", override, "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert not out.exists()

@@ -37,6 +37,11 @@ class ProxsuiteQP:
         if not p.is_qp:
             raise ValueError("proxsuite backend solves QPs only (this problem has a cone term)")
         t0 = time.perf_counter()
+        if max(p.constraint(p.u_min), p.constraint(p.u_max)) < 0.0:
+            # Presolve: a linear constraint on a box is infeasible iff it fails at both ends.
+            # ProxQP would otherwise spend its whole iteration budget proving it.
+            return finalize(p, None, "infeasible (presolve)", self.name,
+                            time.perf_counter() - t0)
         g = np.array([-p.u_nom])
         C = np.array([[p.b], [1.0]])
         lo = np.array([-p.a, p.u_min])

@@ -1,0 +1,61 @@
+"""The arm scenarios end to end through the CLI's code path (run_scenario)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from robot_safety.config import load_config
+from robot_safety.runner import run_scenario
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def panda2(tmp_path_factory):
+    out = tmp_path_factory.mktemp("panda2")
+    cfg = load_config("panda_case2")
+    run_scenario(cfg, list(cfg.filters), out)
+    return json.loads((out / "summary.json").read_text()), out
+
+
+def test_panda_case2_is_the_cli_default():
+    from robot_safety.cli import DEFAULT_CONFIG
+
+    assert DEFAULT_CONFIG == "panda_case2"
+
+
+def test_summary_contract_and_arm_trajectories(panda2):
+    s, out = panda2
+    assert s["plant"] == "panda" and s["f_limit_N"] == -8.0
+    for name, e in s["filters"].items():
+        assert "torque_saturated_steps" in e and "infeasible_steps" in e and "episodes" in e
+        tr = np.load(out / name / "trajectory.npz")
+        n = len(tr["t"])
+        assert tr["q"].shape == (n, 7) and tr["v"].shape == (n, 7) and tr["tau"].shape == (n, 7)
+        assert tr["p_tcp"].shape == (n, 3) and tr["normal"].shape == (3,)
+        assert e["violations"] == int(np.sum(tr["f_true"] < -8.0))
+        assert np.all(np.isfinite(tr["u_safe"])) and np.all(np.isfinite(tr["tau"]))
+        assert (out / name / "replay.html").stat().st_size > 1_000_000
+    assert (out / "replay.html").exists() and (out / "report.html").exists()
+
+
+def test_panda_case2_nominal_violates_gp_filters_do_not(panda2):
+    s, _ = panda2
+    f = s["filters"]
+    assert f["none"]["violations"] > 1000
+    for name in ("gpcbf", "gpracbf"):
+        assert f[name]["violations"] == 0
+        assert f[name]["episodes"] >= 2 and f[name]["gp_points"] > 0
+
+
+def test_penetration_and_force_are_consistent_with_the_true_law(panda2):
+    _, out = panda2
+    tr = np.load(out / "gpracbf" / "trajectory.npz")
+    x, xd = tr["x_true"], tr["xdot_true"]
+    expected = np.where(x > 0, np.minimum(0.0, -1080 * np.maximum(x, 0) ** 1.2
+                                          - 20 * xd * np.maximum(x, 0) ** 1.2), 0.0)
+    np.testing.assert_allclose(tr["f_true"], expected, atol=1e-9)
+    # penetration from the TCP kinematics: x = (p_surface - p_tcp) . n
+    p0 = tr["plane_point"]
+    np.testing.assert_allclose(x, (p0 - tr["p_tcp"]) @ tr["normal"], atol=1e-12)

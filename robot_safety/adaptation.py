@@ -67,10 +67,13 @@ class ParameterEstimator:
         A component is frozen when ``theta_hat`` sits on a face of ``Theta`` and the update law
         (26) points out of it.
         """
-        rate = self.rate(lF)
-        frozen = ((self.theta <= self.theta_min) & (rate < 0.0)) | (
-            (self.theta >= self.theta_max) & (rate > 0.0))
-        return np.where(frozen, 0.0, self.gamma)
+        gain = self.gamma.tolist()
+        th, lo, hi = self.theta.tolist(), self.theta_min.tolist(), self.theta_max.tolist()
+        for i in range(2):  # scalar loop: two components, hot path
+            rate = -gain[i] * float(lF[i])
+            if (th[i] <= lo[i] and rate < 0.0) or (th[i] >= hi[i] and rate > 0.0):
+                gain[i] = 0.0
+        return np.array(gain)
 
     def lam(self, dh_dtheta: np.ndarray, lF: np.ndarray | None = None) -> np.ndarray:
         """``lambda = theta_hat - P Gamma (dh/dtheta)^T`` (eq. 12), shape (2,).

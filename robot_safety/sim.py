@@ -95,7 +95,11 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
         u = out.u if math.isfinite(out.u) else 0.0
         t_filter = time.perf_counter() - t_step
         theta = filt.theta_hat.copy()
+        for key, val in plant.extras().items():  # state at the start of the step, like x_true
+            extras.setdefault(key, []).append(val)
         plant.step(u)
+        for key, val in plant.applied().items():  # what acted over the step
+            extras.setdefault(key, []).append(val)
         filt.after_step(dt)
         nominal.update(meas, f_des, overridden=abs(u - u_nom) > 1e-9)
         records.append(StepRecord(np.array([meas.x, meas.xdot]), meas.f, u,
@@ -107,8 +111,6 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
                          ("theta_hat", theta), ("gp_mu", out.gp_mu), ("gp_sigma", out.gp_sigma),
                          ("filter_time_us", 1e6 * t_filter)):
             cols[key].append(val)
-        for key, val in plant.extras().items():
-            extras.setdefault(key, []).append(val)
         cols["step_time_us"].append(1e6 * (time.perf_counter() - t_step))
         if learning and not out.feasible:
             stop = f"infeasible at t={t:.3f}s"

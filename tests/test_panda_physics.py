@@ -141,7 +141,7 @@ def test_plant_applies_contact_force_through_dynamics(
         jac_local = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
         force_in_tcp = data.oMf[fid].rotation.T @ (-f_c * n)
         qdd = pin.aba(model, data, before["q"], before["v"],
-                      after["tau"] + jac_local[:3].T @ force_in_tcp)
+                      plant.applied()["tau"] + jac_local[:3].T @ force_in_tcp)
         np.testing.assert_allclose((after["v"] - before["v"]) / plant.dt, qdd,
                                    rtol=1e-7, atol=1e-7)
 
@@ -271,7 +271,7 @@ def test_tilted_plane_presses_along_its_normal(arm: tuple[pin.Model, pin.Data, i
     plant.step(u)
     after = plant.extras()
     qdd = (after["v"] - before["v"]) / plant.dt
-    tau_ext = pin.rnea(model, data, before["q"], before["v"], qdd) - after["tau"]
+    tau_ext = pin.rnea(model, data, before["q"], before["v"], qdd) - plant.applied()["tau"]
     pin.computeJointJacobians(model, data, before["q"])
     jac_lin = pin.getFrameJacobian(model, data, fid, LWA)[:3]
     force, *_ = np.linalg.lstsq(jac_lin.T, tau_ext, rcond=None)
@@ -324,5 +324,5 @@ def test_torque_saturation_is_counted_and_clipped() -> None:
     plant.step(2000.0)  # 1000 m/s^2 along -n: far beyond the effort limits
     tau_max = load_panda_arm().model.effortLimit
     assert plant.counters()["torque_saturated_steps"] == 1
-    assert np.all(np.abs(plant.extras()["tau"]) <= tau_max)
-    assert np.any(np.isclose(np.abs(plant.extras()["tau"]), tau_max))
+    assert np.all(np.abs(plant.applied()["tau"]) <= tau_max)
+    assert np.any(np.isclose(np.abs(plant.applied()["tau"]), tau_max))

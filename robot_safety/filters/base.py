@@ -11,6 +11,7 @@ Adding a filter needs a subclass, not a change to the simulation loop.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -158,7 +159,8 @@ class BarrierFilter(SafetyFilter):
         prob = self.build(meas, u_nom)
         sol = self._solve(prob)
         mu = float(self._gp_mean[0] + self._gp_mean[1] * sol.u)
-        sigma = float(np.hypot(*(prob.R @ np.array([1.0, sol.u]))))
+        R = prob.R
+        sigma = math.hypot(R[0, 0] + R[0, 1] * sol.u, R[1, 0] + R[1, 1] * sol.u)
         return FilterOutput(u=sol.u, feasible=sol.feasible, h=self._h, constraint=sol.constraint,
                             gp_mu=mu, gp_sigma=sigma, solve_time_s=time.perf_counter() - t0,
                             status=sol.status)

@@ -57,7 +57,11 @@ class AxisPlant(ABC):
         """Apply the commanded normal force ``u`` [N] over one control period."""
 
     def extras(self) -> dict[str, np.ndarray]:
-        """Per-step signals beyond the axis (e.g. ``q, v, tau, p_tcp`` on the arm), TRUE values."""
+        """TRUE state beyond the axis now, before the step (e.g. ``q, v, p_tcp`` on the arm)."""
+        return {}
+
+    def applied(self) -> dict[str, np.ndarray]:
+        """Signals of the step just taken (e.g. the clipped torque ``tau`` on the arm)."""
         return {}
 
     def constants(self) -> dict[str, np.ndarray]:

@@ -229,9 +229,12 @@ class PandaPlant(AxisPlant):
         self._sense()
 
     def extras(self) -> dict[str, np.ndarray]:
-        """Return TRUE ``q`` (7,), ``v`` (7,), applied (clipped) ``tau`` (7,), ``p_tcp`` (3,)."""
-        return {"q": self._q.copy(), "v": self._v.copy(), "tau": self._tau.copy(),
-                "p_tcp": self._p_tcp_in_world.copy()}
+        """Return the TRUE state now: ``q`` (7,), ``v`` (7,), ``p_tcp`` (3,)."""
+        return {"q": self._q.copy(), "v": self._v.copy(), "p_tcp": self._p_tcp_in_world.copy()}
+
+    def applied(self) -> dict[str, np.ndarray]:
+        """Return the torque applied over the last step, after clipping: ``tau`` (7,)."""
+        return {"tau": self._tau.copy()}
 
     def constants(self) -> dict[str, np.ndarray]:
         """Return the plane's outward unit ``normal`` (3,) and ``plane_point`` (3,) [m]."""

@@ -24,11 +24,14 @@ class ProxsuiteQP:
         if proxsuite is None:
             raise SolverUnavailableError("proxsuite is not installed: pip install proxsuite")
         self._qp = proxsuite.proxqp.dense.QP(1, 0, 2)
-        self._qp.settings.eps_abs = 1e-9
+        self._qp.settings.eps_abs = 1e-10
+        self._qp.settings.eps_rel = 0.0
         self._qp.settings.verbose = False
         # bounded effort: an infeasible step (handled by the documented fallback) must not spin
         self._qp.settings.max_iter = 200
         self._qp.settings.max_iter_in = 200
+        # No warm start: WARM_START_WITH_PREVIOUS_RESULT halves the time but, after a jump in
+        # the data, reports feasible instances as PRIMAL_INFEASIBLE (seen on random instances).
         self._initialised = False
         self._H = np.ones((1, 1))
 

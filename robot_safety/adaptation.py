@@ -34,6 +34,7 @@ class ParameterEstimator:
         if np.any(self.gamma <= 0.0):
             raise ValueError(f"Gamma must be positive definite, got diag {self.gamma}")
         self.theta = self.theta0.copy()
+        self._tightening: float | None = None
 
     @property
     def vartheta(self) -> np.ndarray:
@@ -42,8 +43,10 @@ class ParameterEstimator:
 
     def tightening(self) -> float:
         """RaCBF set tightening ``0.5 vartheta^T Gamma^-1 vartheta`` of (9) [N]."""
-        v = self.vartheta
-        return float(0.5 * np.sum(v * v / self.gamma))
+        if self._tightening is None:
+            v = self.vartheta
+            self._tightening = float(0.5 * np.sum(v * v / self.gamma))
+        return self._tightening
 
     def check_condition(self, h_r0: float) -> None:
         """Condition (27): ``lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)``.
@@ -140,4 +143,5 @@ class ParameterEstimator:
         hi = np.minimum(self.theta_max, theta_max)
         if np.all(lo <= hi):
             self.theta_min, self.theta_max = lo, hi
+            self._tightening = None
             self.theta = np.clip(self.theta, lo, hi)

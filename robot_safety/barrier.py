@@ -78,16 +78,15 @@ class ContactForceBarrier:
     def terms(self, x: float, xdot: float, f_meas: float, theta: np.ndarray) -> BarrierTerms:
         """All terms at state ``(x, xdot)`` with the parameter estimate ``theta`` (shape (2,))."""
         k, b = float(theta[0]), float(theta[1])
-        m = self.mass
-        dh_ds = np.array([-k, -b])
-        dh_dtheta = -self.regressor(x, xdot) if self.mode == "model" else np.zeros(2)
-        return BarrierTerms(
-            h=self.value(x, xdot, f_meas, theta),
-            dh_ds=dh_ds,
-            dh_dtheta=dh_dtheta,
+        bm = b / self.mass
+        model = self.mode == "model"
+        return BarrierTerms(  # plain floats first: this runs every control step
+            h=(-k * x - b * xdot - self.f_limit) if model else (f_meas - self.f_limit),
+            dh_ds=np.array([-k, -b]),
+            dh_dtheta=np.array([-x, -xdot]) if model else np.zeros(2),
             lf=-k * xdot,
-            lF=(b / m) * self.regressor(x, xdot),
-            lg=-b / m,
+            lF=np.array([bm * x, bm * xdot]),
+            lg=-bm,
         )
 
     def hdot_model(self, terms: BarrierTerms, theta: np.ndarray, u: float) -> float:

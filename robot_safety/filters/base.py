@@ -147,7 +147,9 @@ class BarrierFilter(SafetyFilter):
         self._terms, self._h = terms, terms.h
         mean, beta, R = self.gp_terms(np.array([meas.x, meas.xdot]))
         self._gp_mean = mean
-        a = (terms.lf + float(terms.lF @ self.lam(terms))
+        lam = self.lam(terms)
+        lF = terms.lF
+        a = (terms.lf + float(lF[0]) * float(lam[0]) + float(lF[1]) * float(lam[1])
              + self.alpha * (terms.h - self.tightening()) + float(mean[0]))
         b = terms.lg + float(mean[1])
         return ScalarSafetyProblem(u_nom=u_nom, a=a, b=b, u_min=self.u_min, u_max=self.u_max,

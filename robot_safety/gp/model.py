@@ -169,7 +169,8 @@ class ADPGaussianProcess:
             Kinv = cho_solve((self._L, True), np.eye(self.n_points))
             W = np.column_stack([np.full(self.n_points, a1), a2 * self.U])  # k_*Y^T = r * W
             # quadratic forms of (18): k_*Y K^-1 k_*Y^T = (r W)^T Kinv (r W)
-            self._fast = (self.S / self.length_scales, W, W.T * self._alpha[None, :], Kinv)
+            G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
+            self._fast = (self.S / self.length_scales, W, W.T * self._alpha[None, :], Kinv, G)
         return self._fast
 
     def predict(self, s: np.ndarray) -> GPPrediction:
@@ -179,11 +180,11 @@ class ADPGaussianProcess:
         ``W = [a_1^2, a_2^2 U]``; with ``K^-1`` kept per data set a query costs one correlation
         row and one (N, N) x (N, 2) product.
         """
-        G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
         if self.n_points == 0:
+            G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
             return GPPrediction(np.zeros(2), _chol2(G))
-        S_scaled, W, Walpha, Kinv = self._prepare_fast()
-        d = S_scaled - np.asarray(s, dtype=float) / self.length_scales
+        S_scaled, W, Walpha, Kinv, G = self._prepare_fast()
+        d = S_scaled - s / self.length_scales
         d2 = np.einsum("ij,ij->i", d, d)
         r = np.exp(-0.5 * d2)
         r[d2 > _D2_CUTOFF] = 0.0

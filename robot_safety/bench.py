@@ -10,13 +10,15 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
+from typing import Any
 
 import numpy as np
 
 from robot_safety.config import FILTER_NAMES, ScenarioConfig, load_config
-from robot_safety.filters import make_filter
+from robot_safety.filters import BarrierFilter, make_filter
 from robot_safety.plants.base import AxisState
-from robot_safety.solvers import make_solver
+from robot_safety.solvers import ScalarSafetyProblem, make_solver
 from robot_safety.solvers.socp_cvxpy import solve_cvxpy_rebuilt
 
 
@@ -30,7 +32,7 @@ class BenchRow:
     note: str = ""
 
 
-def _time(fn: Callable[[int], object], n: int, warmup: int = 50) -> tuple[float, float]:
+def _time(fn: Callable[[int], Any], n: int, warmup: int = 50) -> tuple[float, float]:
     for i in range(warmup):
         fn(i)
     out = np.empty(n)
@@ -64,32 +66,34 @@ def run_bench(points: int = 300, steps: int = 2000, arm: bool = False,
     states = _states(steps, rng)
     u_noms = rng.uniform(0.0, 15.0, steps)
     rows: list[BenchRow] = []
-    problems = []
+    problems: list[ScalarSafetyProblem] = []
     for name in FILTER_NAMES:
         filt = make_filter(name, cfg, 1.0)
         _load_gp(filt, points, rng)
-        med, p99 = _time(lambda i, f=filt: f.filter(states[i % steps], float(u_noms[i % steps])),
-                         steps)
+        def step(i: int, f: Any = filt) -> Any:
+            return f.filter(states[i % steps], float(u_noms[i % steps]))
+
+        med, p99 = _time(step, steps)
         solver = "exact" if filt.is_socp else ("proxsuite" if name != "none" else "-")
         rows.append(BenchRow(f"filter {name}", med, p99,
                              f"solver {solver}" + (f", {points} GP points" if filt.is_socp
                                                    else "")))
-        if name == "gpracbf":
+        if name == "gpracbf" and isinstance(filt, BarrierFilter):
             problems = [filt.build(states[i], float(u_noms[i])) for i in range(steps)]
             for backend in ("clarabel", "cvxpy"):
                 cfg2 = replace(cfg, filter=replace(cfg.filter, solver=backend))
                 f2 = make_filter(name, cfg2, 1.0)
                 f2.residual = filt.residual  # type: ignore[attr-defined]
                 n = steps if backend == "clarabel" else min(steps, 300)
-                med, p99 = _time(lambda i, f=f2: f.filter(states[i % steps],
-                                                          float(u_noms[i % steps])), n, 10)
+                med, p99 = _time(partial(step, f=f2), n, 10)
                 rows.append(BenchRow(f"filter gpracbf [{backend}]", med, p99,
                                      f"{points} GP points"))
     # solver backends alone, on the same gpracbf SOCP instances
     for backend in ("exact", "clarabel", "cvxpy"):
         solve = make_solver(backend, is_socp=True)
         n = steps if backend != "cvxpy" else min(steps, 300)
-        med, p99 = _time(lambda i, s=solve: s(problems[i % len(problems)]), n, 10)
+        med, p99 = _time(lambda i, s=solve: s(problems[i % len(problems)]), n,  # type: ignore[misc]
+                         10)
         rows.append(BenchRow(f"solve SOCP [{backend}]", med, p99))
     med, p99 = _time(lambda i: solve_cvxpy_rebuilt(problems[i % len(problems)]),
                      min(steps, 200), 5)

@@ -349,7 +349,7 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
             continue
         tp = hints[name]
         path = f"{prefix}{name}"
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             kwargs[name] = _build(tp, data[name], path + ".")
         else:
             kwargs[name] = _coerce(data[name], tp, path)

@@ -62,6 +62,6 @@ def write_trajectory(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
     def write(tmp: str) -> None:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
 
     write_atomic(path, write)

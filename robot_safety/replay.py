@@ -119,7 +119,7 @@ def load_replay_trajectory(path: str | Path) -> dict[str, np.ndarray]:
         if not isinstance(loaded, Mapping):  # an NpzFile is a Mapping, a .npy gives an array
             raise InputError(f"replay trajectory '{path}' holds a single array, not an .npz "
                              f"archive of named arrays")
-        with loaded as archive:
+        with loaded as archive:  # type: ignore[attr-defined]  # NpzFile is a context manager
             arrays = {name: np.asarray(archive[name]) for name in archive.files}
     except InputError:
         raise
@@ -199,6 +199,8 @@ def validate_replay_trajectory(data: Mapping[str, Any], *,
         logger.info("%s: no 'plane_point'; surface placed through %s", source,
                     np.array2string(plane_point, precision=4))
 
+    if margin is None:  # pragma: no cover - both missing was rejected above
+        raise InputError(f"{source}: needs 'margin' or 'f_limit'")
     return {"t": t, "q": arrays["q"], "p_tcp": arrays["p_tcp"], "f_true": f_true,
             "margin": margin, "normal": normal, "plane_point": plane_point,
             "f_limit": np.asarray(f_limit)}

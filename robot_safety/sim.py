@@ -15,6 +15,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -76,11 +77,11 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
     plant.reset(rng)
     nominal.reset()
     filt.reset_episode()
-    cols: dict[str, list] = {k: [] for k in (
+    cols: dict[str, list[Any]] = {k: [] for k in (
         "t", "f_true", "f_meas", "f_des", "u_nom", "u_safe", "margin", "feasible", "h",
         "x_true", "xdot_true", "x_meas", "xdot_meas", "theta_hat", "gp_mu", "gp_sigma",
         "filter_time_us", "step_time_us")}
-    extras: dict[str, list] = {}
+    extras: dict[str, list[Any]] = {}
     records: list[StepRecord] = []
     stop = "horizon"
     report_every = max(1, n_steps // 10)
@@ -104,12 +105,14 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
         nominal.update(meas, f_des, overridden=abs(u - u_nom) > 1e-9)
         records.append(StepRecord(np.array([meas.x, meas.xdot]), meas.f, u,
                                   np.array([true.x, true.xdot]), true.f))
-        for key, val in (("t", t), ("f_true", true.f), ("f_meas", meas.f), ("f_des", f_des),
+        row: tuple[tuple[str, Any], ...] = (
+                         ("t", t), ("f_true", true.f), ("f_meas", meas.f), ("f_des", f_des),
                          ("u_nom", u_nom), ("u_safe", u), ("margin", true.f - cfg.f_limit),
                          ("feasible", out.feasible), ("h", out.h), ("x_true", true.x),
                          ("xdot_true", true.xdot), ("x_meas", meas.x), ("xdot_meas", meas.xdot),
                          ("theta_hat", theta), ("gp_mu", out.gp_mu), ("gp_sigma", out.gp_sigma),
-                         ("filter_time_us", 1e6 * t_filter)):
+                         ("filter_time_us", 1e6 * t_filter))
+        for key, val in row:
             cols[key].append(val)
         cols["step_time_us"].append(1e6 * (time.perf_counter() - t_step))
         if learning and not out.feasible:

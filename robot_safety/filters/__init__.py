@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from robot_safety.adaptation import ParameterEstimator
@@ -26,7 +28,7 @@ def make_filter(name: str, cfg: ScenarioConfig, mass: float) -> SafetyFilter:
     barrier = ContactForceBarrier(cfg.f_limit, mass, cfg.filter.barrier)
     theta0 = np.array([cfg.contact.model.k, cfg.contact.model.b])
     fc = cfg.filter
-    common = dict(u_min=fc.u_min, u_max=fc.u_max, solver=fc.solver)
+    common: dict[str, Any] = dict(u_min=fc.u_min, u_max=fc.u_max, solver=fc.solver)
     ad = cfg.adaptation
     smid = SMIDSettings(ad.smid_tolerance, ad.smid_period) if ad.smid else None
 

@@ -82,8 +82,8 @@ class ADPGaussianProcess:
         self.S = np.zeros((0, 2))
         self.U = np.zeros(0)
         self.Z = np.zeros(0)
-        self._L = np.zeros((0, 0))
-        self._alpha = np.zeros(0)
+        self._L: np.ndarray = np.zeros((0, 0))
+        self._alpha: np.ndarray = np.zeros(0)
         self._fast: tuple[np.ndarray, ...] | None = None
 
     # -- hyper-parameters ---------------------------------------------------------------

@@ -12,7 +12,7 @@ from robot_safety.solvers.problem import ScalarSafetyProblem, Solution, finalize
 try:
     import proxsuite
 except ImportError:  # pragma: no cover - dependency of the package
-    proxsuite = None
+    proxsuite = None  # type: ignore[assignment]
 
 
 class ProxsuiteQP:

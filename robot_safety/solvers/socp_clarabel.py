@@ -19,7 +19,7 @@ from robot_safety.solvers.problem import ScalarSafetyProblem, Solution, finalize
 try:
     import clarabel
 except ImportError:  # pragma: no cover - dependency of the package
-    clarabel = None
+    clarabel = None  # type: ignore[assignment]
 
 
 class ClarabelSOCP:
@@ -34,7 +34,7 @@ class ClarabelSOCP:
         self._settings.verbose = False
         self._settings.presolve_enable = False
         self._settings.input_sparse_dropzeros = False
-        self._solver = None
+        self._solver: clarabel.DefaultSolver | None = None
         self._P = sparse.csc_matrix(np.ones((1, 1)))
         # structure: column 0 has all 5 rows (values may be zero; zeros are kept)
         self._rows = np.arange(5)
@@ -56,7 +56,7 @@ class ClarabelSOCP:
             self._solver = clarabel.DefaultSolver(self._P, q, A, b_vec, cones, self._settings)
         else:
             self._solver.update(q=q, A=A_col, b=b_vec)
-        sol = self._solver.solve()
+        sol = self._solver.solve()  # type: ignore[union-attr]  # set just above
         status = str(sol.status)
         ok = status in ("Solved", "AlmostSolved", "SolverStatus.Solved")
         u = float(sol.x[0]) if ok else None

@@ -15,7 +15,7 @@ from robot_safety.solvers.problem import ScalarSafetyProblem, Solution, finalize
 try:
     import cvxpy as cp
 except ImportError:  # pragma: no cover - dependency of the package
-    cp = None
+    cp = None  # type: ignore[assignment]
 
 
 def _require() -> None:

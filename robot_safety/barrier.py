@@ -13,7 +13,9 @@ Barrier ``h`` on the contact force (safe: ``f_c >= f_limit``, eq. 45), in one of
   ``dh/ds = -theta^T``; ``dh/dtheta = 0``.
 
 Lie derivatives with ``dh/ds = [-k, -b]``: ``L_f h = -k xdot``, ``L_F h = (b/m) phi^T`` (a row
-of shape (2,)), ``L_g h = -b/m``.
+of shape (2,)), ``L_g h = -b/m``. Out of contact (``x <= 0``) the model force is zero (eq. 41),
+so ``F(s) = 0`` there: the barrier keeps its smooth linear extension (which limits the approach
+speed), but nothing is attributed to the contact parameters and the update law (26) is idle.
 """
 
 from __future__ import annotations
@@ -66,8 +68,8 @@ class ContactForceBarrier:
     def dynamics(self, x: float, xdot: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Model dynamics pieces ``f(s)`` (2,), ``F(s)`` (2, 2), ``g`` (2,) of eq. 44."""
         m = self.mass
-        return (np.array([xdot, 0.0]), -np.array([[0.0, 0.0], [x, xdot]]) / m,
-                np.array([0.0, 1.0 / m]))
+        F = -np.array([[0.0, 0.0], [x, xdot]]) / m if x > 0.0 else np.zeros((2, 2))
+        return np.array([xdot, 0.0]), F, np.array([0.0, 1.0 / m])
 
     def value(self, x: float, xdot: float, f_meas: float, theta: np.ndarray) -> float:
         """Barrier value [N]."""
@@ -79,13 +81,14 @@ class ContactForceBarrier:
         """All terms at state ``(x, xdot)`` with the parameter estimate ``theta`` (shape (2,))."""
         k, b = float(theta[0]), float(theta[1])
         bm = b / self.mass
+        cm = bm if x > 0.0 else 0.0  # F(s) = 0 out of contact: the model force is 0 there (41)
         model = self.mode == "model"
         return BarrierTerms(  # plain floats first: this runs every control step
             h=(-k * x - b * xdot - self.f_limit) if model else (f_meas - self.f_limit),
             dh_ds=np.array([-k, -b]),
             dh_dtheta=np.array([-x, -xdot]) if model else np.zeros(2),
             lf=-k * xdot,
-            lF=np.array([bm * x, bm * xdot]),
+            lF=np.array([cm * x, cm * xdot]),
             lg=-bm,
         )
 

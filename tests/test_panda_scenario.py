@@ -47,6 +47,23 @@ def test_panda_case2_nominal_violates_gp_filters_do_not(panda2):
     for name in ("gpcbf", "gpracbf"):
         assert f[name]["violations"] == 0
         assert f[name]["episodes"] >= 2 and f[name]["gp_points"] > 0
+    # aCBF: k_hat driven to the bottom of Theta, alpha = 0 guards only h(x, theta_hat)
+    assert f["acbf"]["violations"] > 100
+    # GPRaCBF's residual (against the adapted theta_hat) gets a smaller fitted amplitude and a
+    # smaller posterior sigma along the run than GPCBF's (Fig. 3); its constrained margin is
+    # NOT smaller here (RaCBF's 1.51 N tightening), see docs/method.md
+    assert f["gpracbf"]["gp_sigma_mean"] < f["gpcbf"]["gp_sigma_mean"]
+    assert f["gpracbf"]["gp_amplitudes"][0] < f["gpcbf"]["gp_amplitudes"][0]
+
+
+def test_arm_never_leaves_the_surface_region_or_saturates(panda2):
+    """Regression: out of contact the model force is zero (eq. 41); a model that kept its
+    linear extension there 'pulled' the arm off the table under aCBF (torques saturated)."""
+    s, out = panda2
+    for name, e in s["filters"].items():
+        tr = np.load(out / name / "trajectory.npz")
+        assert np.min(tr["x_true"]) > -0.01, name
+        assert e["torque_saturated_steps"] == 0, name
 
 
 def test_penetration_and_force_are_consistent_with_the_true_law(panda2):

@@ -77,7 +77,8 @@ class GPResidual:
         m = self.barrier.mass
         # model rate dh/ds (f + F theta + g u) is affine in (s, u): its window mean is its
         # value at the window-mean state and input
-        model = -k * S[:, 1] + (b / m) * (S @ theta_ref) - (b / m) * U
+        in_contact = S[:, 0] > 0.0  # F(s) = 0 out of contact, as in the barrier
+        model = -k * S[:, 1] + (b / m) * (S @ theta_ref) * in_contact - (b / m) * U
         measured = (-(dphi @ theta_ref) if self.barrier.mode == "model" else df) / T
         return measured - model
 

@@ -53,6 +53,9 @@ def test_case2_gp_filters_safe_after_learning(case2):
         assert s[name]["violations"] == 0
         assert s[name]["infeasible_steps"] == 0
         assert s[name]["episodes"] >= 2 and s[name]["gp_points"] > 0
+    # Fig. 3: smaller posterior sigma for GPRaCBF (its residual's fitted amplitude is smaller)
+    assert s["gpracbf"]["gp_sigma_mean"] < s["gpcbf"]["gp_sigma_mean"]
+    assert s["gpracbf"]["gp_amplitudes"][0] < s["gpcbf"]["gp_amplitudes"][0]
     # The paper's "GPRaCBF less conservative than GPCBF" does not hold in case 2 here (5.10 vs
     # 5.01 N): both sit inside the model barrier's own conservative set, and RaCBF's
     # tightening (1.51 N) costs more than the adapted k_hat gains. See docs/method.md §8.

@@ -83,3 +83,30 @@ def test_bad_arm_scenario_fails_before_simulating(override, needle, tmp_path):
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and needle in lines[0], r.stderr
     assert not out.exists()
+
+
+def test_replay_of_point_mass_trajectory_is_refused(tmp_path):
+    out = tmp_path / "pm"
+    assert cli("run", "paper_case1", "--filter", "cbf", "--out", str(out),
+               "--set", "sim.duration=0.5").returncode == 0
+    r = cli("replay", str(out / "cbf" / "trajectory.npz"), "--out", str(tmp_path / "x.html"))
+    assert r.returncode == 2
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "no arm joints" in lines[0], r.stderr
+    assert not (tmp_path / "x.html").exists()
+
+
+def test_replay_of_arm_trajectory_writes_a_page(tmp_path):
+    out = tmp_path / "arm"
+    r = cli("run", "panda_case2", "--filter", "cbf", "--out", str(out), "--set", "sim.duration=0.4",
+            "--set", "replay.enabled=false")
+    assert r.returncode == 0, r.stderr
+    assert not (out / "cbf" / "replay.html").exists()
+    page = tmp_path / "cbf.html"
+    r = cli("replay", str(out / "cbf" / "trajectory.npz"), "--out", str(page))
+    assert r.returncode == 0, r.stderr
+    text = page.read_text()
+    assert page.stat().st_size > 1_000_000 and "<script" in text
+    assert "<script src" not in text and 'src="http' not in text  # self-contained
+    r = cli("replay", str(out / "cbf" / "trajectory.npz"), "--out", str(tmp_path / "cbf.png"))
+    assert r.returncode == 2 and "give a .html path" in r.stderr

@@ -72,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("trajectory", type=Path)
     rep.add_argument("--out", type=Path, help="output HTML (default: replay.html beside it)")
     rep.add_argument("--fps", type=float, default=50.0, help="playback frame rate")
-    sub.add_parser("list", help="bundled configs and filters")
+    lst = sub.add_parser("list", help="bundled configs and filters")
+    lst.add_argument("--keys", action="store_true", help="every config key with its default")
     bench = sub.add_parser("bench", help="filter and closed-loop timing benchmark")
     bench.add_argument("--points", type=int, default=300, help="GP data points")
     bench.add_argument("--steps", type=int, default=2000, help="timed steps per case")
@@ -140,6 +141,11 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         if args.command == "list":
+            if args.keys:
+                from robot_safety.config import config_reference
+
+                print(config_reference(), end="")
+                return 0
             return _cmd_list()
         if args.command in ("run", "compare"):
             return _cmd_scenario(args)

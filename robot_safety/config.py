@@ -46,7 +46,8 @@ class SimConfig:
 class ContactTrueConfig:
     """The TRUE contact law of the simulated surface."""
 
-    law: str = _f("kelvin_voigt", choices=("kelvin_voigt", "hunt_crossley"))
+    law: str = _f("kelvin_voigt", choices=("kelvin_voigt", "hunt_crossley"),
+                  doc="TRUE contact law (eq. 43 or 46)")
     k: float = _f(1000.0, doc="stiffness [N/m] (Hunt-Crossley: [N/m^n])", gt=0.0)
     b: float = _f(10.0, doc="damping [N s/m]", ge=0.0)
     n: float = _f(1.0, doc="Hunt-Crossley exponent [-]", gt=0.0, le=3.0)
@@ -112,7 +113,8 @@ class FilterConfig:
                            ge=0.0)
     u_min: float = _f(-50.0, doc="input lower bound [N]")
     u_max: float = _f(50.0, doc="input upper bound [N]")
-    solver: str = _f("auto", choices=("auto", "exact", "proxsuite", "clarabel", "cvxpy"))
+    solver: str = _f("auto", choices=("auto", "exact", "proxsuite", "clarabel", "cvxpy"),
+                     doc="auto: proxsuite for QPs, the exact closed form for SOCPs")
 
 
 @dataclass(frozen=True)
@@ -140,7 +142,8 @@ class GPConfig:
                                 length=2)
     fit_amplitude: bool = _f(True, doc="fit the amplitudes by marginal likelihood per episode")
     noise_std: float = _f(1.0, doc="observation noise sigma_n of the residual [N/s]", gt=0.0)
-    beta_mode: str = _f("constant", choices=("constant", "theorem"))
+    beta_mode: str = _f("constant", choices=("constant", "theorem"),
+                        doc="gp.beta, or Theorem 3.2 from rkhs_bound, delta and the data")
     beta: float = _f(2.0, doc="constant beta", gt=0.0)
     rkhs_bound: float = _f(1.0, doc="B of Theorem 3.2", gt=0.0)
     delta: float = _f(0.05, doc="failure probability of Theorem 3.2", gt=0.0, lt=1.0)
@@ -219,9 +222,10 @@ class ReplayConfig:
 class ScenarioConfig:
     """A whole scenario."""
 
-    scenario: str = _f("unnamed")
-    plant: str = _f("point_mass", choices=("point_mass", "panda"))
-    seed: int = _f(0)
+    scenario: str = _f("unnamed", doc="name in outputs (default: the file's stem)")
+    plant: str = _f("point_mass", choices=("point_mass", "panda"),
+                    doc="the paper's 1-D plant or the 7-DoF arm")
+    seed: int = _f(0, doc="noise seed; episode i uses (seed, i)")
     f_limit: float = _f(-8.0, doc="force limit [N]; safe means f_c >= f_limit", lt=0.0)
     filters: list[str] = _f(list(FILTER_NAMES), doc="filters run by compare")
     sim: SimConfig = field(default_factory=SimConfig)
@@ -235,6 +239,44 @@ class ScenarioConfig:
     gp: GPConfig = field(default_factory=GPConfig)
     learning: LearningConfig = field(default_factory=LearningConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
+
+
+def config_reference() -> str:
+    """Markdown reference of every config key: path, type, default, allowed values, meaning."""
+    lines = ["# Configuration keys", "",
+             "Every key of a scenario TOML (and of `--set KEY=VALUE`), with its default. Generated "
+             "from `robot_safety/config.py` (`robot-safety list --keys`).", "",
+             "| key | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+
+    def walk(cls: type, prefix: str) -> None:
+        hints = typing.get_type_hints(cls)
+        default_obj = cls()
+        for fld in dataclasses.fields(cls):
+            tp = hints[fld.name]
+            path = f"{prefix}{fld.name}"
+            if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+                walk(tp, path + ".")
+                continue
+            meta = fld.metadata
+            rules = []
+            if meta.get("choices"):
+                rules.append(" / ".join(f"`{c}`" for c in meta["choices"]))
+            for key, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+                if meta.get(key) is not None:
+                    rules.append(f"{sym} {meta[key]}")
+            if meta.get("length"):
+                rules.append(f"{meta['length']} values")
+            name = getattr(tp, "__name__", str(tp)).replace("typing.", "")
+            if typing.get_origin(tp) is list:
+                name = f"list[{typing.get_args(tp)[0].__name__}]"
+            default = getattr(default_obj, fld.name)
+            shown = f'"{default}"' if isinstance(default, str) else (
+                str(default).lower() if isinstance(default, bool) else str(default))
+            lines.append(f"| `{path}` | {name} | `{shown}` | {', '.join(rules)} | "
+                         f"{meta.get('doc', '')} |")
+
+    walk(ScenarioConfig, "")
+    return "\n".join(lines) + "\n"
 
 
 # ----------------------------------------------------------------------------- loading

@@ -59,3 +59,14 @@ def test_missing_file_and_unknown_name(tmp_path):
     bad.write_text("plant = \n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_config(str(bad))
+
+
+def test_configuration_doc_is_current():
+    from pathlib import Path
+
+    from robot_safety.config import config_reference
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "configuration.md"
+    assert doc.read_text() == config_reference(), "regenerate: robot-safety list --keys > " \
+        "docs/configuration.md"
+    assert "`adaptation.gamma`" in doc.read_text()

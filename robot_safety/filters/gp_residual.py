@@ -96,8 +96,9 @@ class GPResidual:
         Each candidate is a window of ``W = gp.rate_window`` steps starting every
         ``gp.candidate_stride`` steps. The measured barrier rate is the window's finite
         difference ``(h[k+W] - h[k]) / (W dt)``; the model rate is averaged over the same steps
-        (it is affine in ``s`` and ``u``, so that is its value at the window means, which are
-        the GP inputs). This aligns every ``u`` with the motion it caused, whatever the input
+        (it is affine in ``s`` and ``u``, so that is its value at the window means — trapezoidal
+        for the state, which is sampled at both ends, plain for the input held over each step —
+        and those means are the GP inputs). This aligns every ``u`` with the motion it caused, whatever the input
         does inside the window, and divides the sensor noise by ``W dt``. With
         ``gp.data = "oracle"`` the TRUE signals are used with ``W = 1`` and Gaussian noise
         ``sigma_n`` is added (the paper's ``Delta + eps``).
@@ -114,11 +115,13 @@ class GPResidual:
         phi = np.array([p for p, _ in src])
         f = np.array([v for _, v in src])
         u = np.array([r.u for r in records])
-        starts = np.arange(0, len(records) - W, self.cfg.candidate_stride if not oracle
-                           else max(1, self.cfg.candidate_stride))
+        starts = np.arange(0, len(records) - W, self.cfg.candidate_stride)
         csum_phi = np.vstack([np.zeros(2), np.cumsum(phi, axis=0)])
         csum_u = np.concatenate([[0.0], np.cumsum(u)])
-        S = (csum_phi[starts + W] - csum_phi[starts]) / W
+        # trapezoidal mean of the state over [k, k+W]: second-order accurate for the rate of
+        # h over the window (a left-point mean is off by k * xddot * dt / 2)
+        S = (csum_phi[starts + W + 1] - csum_phi[starts]
+             - 0.5 * (phi[starts] + phi[starts + W])) / W
         U = (csum_u[starts + W] - csum_u[starts]) / W
         dphi = phi[starts + W] - phi[starts]
         df = f[starts + W] - f[starts]

@@ -98,8 +98,8 @@ class GPResidual:
         difference ``(h[k+W] - h[k]) / (W dt)``; the model rate is averaged over the same steps
         (it is affine in ``s`` and ``u``, so that is its value at the window means — trapezoidal
         for the state, which is sampled at both ends, plain for the input held over each step —
-        and those means are the GP inputs). This aligns every ``u`` with the motion it caused, whatever the input
-        does inside the window, and divides the sensor noise by ``W dt``. With
+        and those means are the GP inputs). This aligns every ``u`` with the motion it caused,
+        whatever the input does inside the window, and divides the sensor noise by ``W dt``. With
         ``gp.data = "oracle"`` the TRUE signals are used with ``W = 1`` and Gaussian noise
         ``sigma_n`` is added (the paper's ``Delta + eps``).
 

@@ -57,5 +57,6 @@ class ADPKernel:
         """Compound Gram matrix ``K_c``, shape (n, p); (n, n) without a second set."""
         if s2 is None:
             s2, u2 = s, u
-        assert u2 is not None
+        elif u2 is None:
+            raise ValueError("gram: give the second set's inputs u2 together with s2")
         return self.k1(s, s2) + np.outer(u, u2) * self.k2(s, s2)

@@ -56,6 +56,7 @@ def summarize(run: RunResult, f_limit: float) -> dict[str, object]:
         out[key] = val
     if "gp_points" in run.filter_stats:
         out["gp_sigma_mean"] = float(np.mean(final["gp_sigma"]))
-        out["gp_sigma_mean_constrained"] = float(np.mean(final["gp_sigma"][final["f_des"]
-                                                                           < f_limit]))
+        constrained = final["f_des"] < f_limit
+        out["gp_sigma_mean_constrained"] = (float(np.mean(final["gp_sigma"][constrained]))
+                                            if np.any(constrained) else float("nan"))
     return out

@@ -33,7 +33,7 @@ class FilterOutput:
         constraint: constraint left side at ``u``.
         gp_mu: GP mean at ``(s, u)`` (NaN-free; 0 without a GP).
         gp_sigma: GP standard deviation at ``(s, u)`` (0 without a GP).
-        solve_time_s: solver backend time [s].
+        solve_time_s: time to build and solve the step's problem [s].
         status: solver status text.
     """
 

@@ -79,3 +79,18 @@ def test_cbf_with_exact_model_keeps_barrier_nonnegative():
     assert np.max(tr["f_des"] < c.f_limit)  # the profile does ask for more
     nominal = run_filter(c, "none").final.trajectory
     assert np.min(nominal["margin"]) < -1.0
+
+
+def test_backend_exception_falls_back_instead_of_crashing():
+    c = cfg()
+    f = make_filter("racbf", c, 1.0)
+
+    def broken(problem):
+        raise RuntimeError("backend exploded")
+
+    f._solve = broken
+    out = f.filter(AxisState(0.012, 0.05, -12.0), 30.0)
+    assert math.isfinite(out.u)
+    assert "solver error: RuntimeError" in out.status
+    prob = f.build(AxisState(0.012, 0.05, -12.0), 30.0)
+    assert out.u == pytest.approx(prob.u_min if prob.b < 0 else prob.u_max)  # most-safe input

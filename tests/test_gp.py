@@ -93,3 +93,13 @@ def test_marginal_likelihood_and_fit(rng):
     a1, a2 = gp.fit_amplitudes((1.0, 1.0))
     assert gp.log_marginal_likelihood() >= lml
     assert 1.0 < a1 < 10.0  # true 3.0
+
+
+def test_repeated_points_with_tiny_noise_do_not_break_the_factor(rng):
+    S, U, Z = data(rng, 10)
+    S = np.vstack([S, S])
+    U = np.concatenate([U, U])
+    gp = ADPGaussianProcess(np.array([0.004, 0.05]), (2.0, 0.5), 1e-9)
+    gp.set_data(S, U, np.concatenate([Z, Z]))
+    pred = gp.predict(S[0])
+    assert np.isfinite(pred.mu(U[0])) and np.isfinite(pred.sigma(U[0]))

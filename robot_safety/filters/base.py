@@ -11,6 +11,7 @@ Adding a filter needs a subclass, not a change to the simulation loop.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -20,6 +21,9 @@ import numpy as np
 from robot_safety.barrier import BarrierTerms, ContactForceBarrier
 from robot_safety.plants.base import AxisState
 from robot_safety.solvers import ScalarSafetyProblem, SolverFn, make_solver
+from robot_safety.solvers.problem import finalize
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -159,7 +163,11 @@ class BarrierFilter(SafetyFilter):
         """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
         t0 = time.perf_counter()
         prob = self.build(meas, u_nom)
-        sol = self._solve(prob)
+        try:
+            sol = self._solve(prob)
+        except Exception as exc:  # a backend failure must not stop the robot: fall back
+            log.warning("%s: solver failed (%s); applying the fallback input", self.name, exc)
+            sol = finalize(prob, None, f"solver error: {type(exc).__name__}", "error", 0.0)
         mu = float(self._gp_mean[0] + self._gp_mean[1] * sol.u)
         R = prob.R
         sigma = math.hypot(R[0, 0] + R[0, 1] * sol.u, R[1, 0] + R[1, 1] * sol.u)

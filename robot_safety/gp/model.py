@@ -62,6 +62,24 @@ def _chol2(S: np.ndarray) -> np.ndarray:
     return np.array([[r00, r01], [0.0, math.sqrt(max(s11 - r01 * r01, 0.0))]])
 
 
+def _robust_cholesky(K: np.ndarray) -> np.ndarray:
+    """Cholesky factor of ``K``, with diagonal jitter only if round-off made it indefinite.
+
+    The jitter grows from 1e-12 to 1e-4 of the diagonal's scale (repeated points with a tiny
+    ``sigma_n`` need it).
+    """
+    try:
+        return np.linalg.cholesky(K)
+    except np.linalg.LinAlgError:
+        scale = float(np.mean(np.diag(K))) or 1.0
+        for jitter in np.geomspace(1e-12, 1e-4, 9):
+            try:
+                return np.linalg.cholesky(K + jitter * scale * np.eye(len(K)))
+            except np.linalg.LinAlgError:
+                continue
+        raise
+
+
 class ADPGaussianProcess:
     """GP regression on ``Delta(s, u)`` with the ADP compound kernel.
 
@@ -123,7 +141,7 @@ class ADPGaussianProcess:
             self._alpha = np.zeros(0)
             return
         K = self.kernel.gram(self.S, self.U) + self.noise_std**2 * np.eye(n)
-        self._L = np.linalg.cholesky(K)
+        self._L = _robust_cholesky(K)
         self._alpha = self._solve(self.Z)
         self._fast = None
 

@@ -61,20 +61,40 @@ def plot_margin(trajs: dict[str, dict[str, np.ndarray]], path: Path, title: str 
 
 def plot_gp(trajs: dict[str, dict[str, np.ndarray]], betas: dict[str, float], path: Path,
             title: str = "") -> Path | None:
-    """GP posterior of the residual along the trajectory: mean and ``beta sigma`` band (Fig. 3)."""
+    """GP posterior of the residual (the paper's Fig. 3).
+
+    Left: mean and ``beta sigma`` band along the run. Right (when the trajectory holds it): the
+    posterior over penetration at rest, ``Delta_hat(x, 0, u_static)``, whose slope shows how
+    much of the model error the GP has to carry.
+    """
     gp = {k: v for k, v in trajs.items() if "gp_mu" in v}
     if not gp:
         return None
-    fig, axes = plt.subplots(len(gp), 1, figsize=(9, 2.8 * len(gp)), sharex=True, squeeze=False)
-    for ax, (name, tr) in zip(axes[:, 0], gp.items(), strict=True):
+    slices = any("gp_slice_x" in v for v in gp.values())
+    fig, axes = plt.subplots(len(gp), 2 if slices else 1, figsize=(12 if slices else 9,
+                             2.8 * len(gp)), squeeze=False)
+    for row, (name, tr) in enumerate(gp.items()):
         beta = betas.get(name, 1.0)
+        ax = axes[row, 0]
         mu, sd = tr["gp_mu"], tr["gp_sigma"]
         ax.fill_between(tr["t"], mu - beta * sd, mu + beta * sd, color=COLORS.get(name),
                         alpha=0.25, label=rf"$\mu \pm \beta\sigma$ ($\beta$={beta:.3g})")
         ax.plot(tr["t"], mu, color=COLORS.get(name), lw=1.2, label=rf"{name} $\mu$")
         ax.set_ylabel(r"$\hat\Delta$ [N/s]")
+        ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    axes[-1, 0].set_xlabel("t [s]")
+        if slices and "gp_slice_x" in tr:
+            ax2 = axes[row, 1]
+            x_mm = 1e3 * tr["gp_slice_x"]
+            m2, s2 = tr["gp_slice_mu"], tr["gp_slice_sigma"]
+            ax2.fill_between(x_mm, m2 - beta * s2, m2 + beta * s2, color=COLORS.get(name),
+                             alpha=0.25)
+            ax2.plot(x_mm, m2, color=COLORS.get(name), lw=1.2, label=f"{name}, at rest")
+            ax2.set_xlabel("penetration x [mm]")
+            ax2.grid(alpha=0.3)
+            ax2.legend(fontsize=8)
     axes[0, 0].set_title(title or "GP posterior of the barrier residual along the run")
+    if slices:
+        axes[0, 1].set_title(r"posterior over penetration ($\dot x = 0$, static input)")
     return _save(fig, path)

@@ -165,4 +165,4 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
             if progress is not None:
                 progress(f"{filter_name}: episode {i + 1} {ep.stop_reason}; GP points "
                          f"{filt.stats().get('gp_points', 0)}")
-    return RunResult(filter_name, episodes, filt.stats(), plant.constants())
+    return RunResult(filter_name, episodes, filt.stats(), {**plant.constants(), **filt.arrays()})

@@ -104,6 +104,10 @@ class SafetyFilter:
         """Filter-specific numbers for ``summary.json``."""
         return {}
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Filter-specific arrays for ``trajectory.npz`` (e.g. a GP posterior slice)."""
+        return {}
+
 
 class BarrierFilter(SafetyFilter):
     """CBF-family filter: builds the scalar safety problem and solves it.

@@ -30,6 +30,20 @@ class GPTermsMixin:
         """Add the episode's data (Remark 4.1)."""
         return self.residual.learn(records, dt, self.theta_ref(), rng)
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Posterior slice over penetration (Fig. 3): ``xdot = 0`` and the model's static input.
+
+        ``u = theta_ref^T [x, 0]`` is the input that holds the model at rest at ``x``; the
+        slice is ``Delta_hat(x, 0, u)`` with its standard deviation, ``x`` from 0 to 1.2 times
+        the largest penetration in the data (at least 15 mm).
+        """
+        gp = self.residual.gp
+        x_max = max(0.015, 1.2 * float(np.max(gp.S[:, 0]))) if gp.n_points else 0.015
+        x = np.linspace(0.0, x_max, 121)
+        u = float(self.theta_ref()[0]) * x
+        mu, sd = gp.predict_batch(np.column_stack([x, np.zeros_like(x)]), u)
+        return {"gp_slice_x": x, "gp_slice_u": u, "gp_slice_mu": mu, "gp_slice_sigma": sd}
+
     def gp_stats(self) -> dict[str, object]:
         """GP numbers for the summary."""
         gp = self.residual.gp

@@ -78,3 +78,16 @@ def test_case2_model_barrier_is_conservative_for_cbf_and_racbf(case2):
     inside = tr["x_true"] > 1e-3
     assert np.all(tr["f_true"][inside] > -(1080.0 * tr["x_true"][inside]))  # weaker than model
     assert s["cbf"]["constrained_mean_margin_N"] > 2.0
+
+
+def test_case2_residual_slope_lower_for_gpracbf(case2):
+    """Fig. 3: the learned non-parametric error grows more slowly with penetration for GPRaCBF
+    (its adaptation absorbs part of the model error)."""
+    _, out = case2
+    slope = {}
+    for name in ("gpcbf", "gpracbf"):
+        tr = np.load(out / name / "trajectory.npz")
+        x, mu = tr["gp_slice_x"], tr["gp_slice_mu"]
+        inside = x <= 0.008  # where the data are (the run sits near 7-8 mm)
+        slope[name] = abs(np.polyfit(x[inside], mu[inside], 1)[0])
+    assert slope["gpracbf"] < 0.5 * slope["gpcbf"]

@@ -38,6 +38,7 @@ def summarize(run: RunResult, f_limit: float) -> dict[str, object]:
     out["filter_time_us"] = _timing(final["filter_time_us"])
     out["step_time_us"] = _timing(final["step_time_us"])
     out["episodes"] = len(run.episodes)
+    out["completed"] = run.final.stop_reason == "horizon"  # the reported episode ran it all
     out["episode_log"] = [
         {"episode": ep.index + 1, "steps": ep.steps, "stop_reason": ep.stop_reason,
          "violations": int(np.sum(ep.trajectory["f_true"] < f_limit)),

@@ -115,6 +115,8 @@ td.name { font-family: inherit; font-weight: 600; font-size: 14px; }
 table.summary tr.violating td { background: var(--bad); }
 table.summary tr.violating td.name { border-left: 5px solid var(--bad-edge); }
 table.summary tr.safe td { background: var(--ok); }
+table.summary tr.incomplete td { background: #fff3e0; }
+table.summary tr.incomplete td.name { border-left: 5px solid var(--warn); }
 table.summary tr.safe td.name { border-left: 5px solid var(--ok-edge); }
 table.summary tr.unknown td.name { border-left: 5px solid #9aa3b2; }
 table.summary tr.violating td.viol { color: var(--bad-edge); font-weight: 700; }
@@ -126,6 +128,7 @@ td.warn { color: var(--warn); font-weight: 700; }
          border-radius: 9px; vertical-align: 1px; }
 .badge.bad { background: var(--bad-edge); color: #fff; }
 .badge.ok { background: var(--ok-edge); color: #fff; }
+.badge.inc { background: var(--warn); color: #fff; }
 .badge.best { background: #e0b400; color: #222; }
 .muted { color: var(--muted); }
 .note { color: var(--muted); font-size: 12.5px; margin: 6px 0 0; }
@@ -277,11 +280,17 @@ def is_violating(entry: Mapping[str, Any]) -> bool:
 
 
 def safety_status(entry: Mapping[str, Any]) -> str:
-    """``"violating"`` (violations > 0), ``"safe"`` (violations == 0) or ``"unknown"``."""
+    """Safety verdict of one filter's entry.
+
+    ``"violating"`` (violations > 0), ``"safe"`` (none over the full horizon), ``"incomplete"``
+    (none, but the reported episode stopped early: learning did not finish) or ``"unknown"``.
+    """
     v = _number(entry.get("violations"))
     if v is None:
         return "unknown"
-    return "violating" if v > 0 else "safe"
+    if v > 0:
+        return "violating"
+    return "incomplete" if entry.get("completed") is False else "safe"
 
 
 def best_filter(summary: Mapping[str, Any]) -> str | None:
@@ -292,11 +301,12 @@ def best_filter(summary: Mapping[str, Any]) -> str | None:
 
     Returns:
         The name of the filter with the smallest ``constrained_mean_margin_N`` among those with
-        ``violations == 0``, or ``None`` if there is none (or no finite margin).
+        ``violations == 0`` over a complete horizon, or ``None`` if there is none (or no finite
+        margin).
     """
     best: tuple[float, str] | None = None
     for name, entry in _filters(summary).items():
-        if _number(entry.get("violations")) != 0:
+        if safety_status(entry) != "safe":
             continue
         margin = _number(entry.get("constrained_mean_margin_N"))
         if margin is not None and (best is None or margin < best[0]):
@@ -342,7 +352,8 @@ def format_table(summary: Mapping[str, Any]) -> str:
     header = ["filter", "status", *(c.text for c in cols)]
     rows = []
     for name, entry in filters.items():
-        status = {"violating": "VIOLATED", "safe": "safe"}.get(safety_status(entry), MISSING)
+        status = {"violating": "VIOLATED", "safe": "safe",
+                  "incomplete": "INCOMPLETE"}.get(safety_status(entry), MISSING)
         if name == best:
             status += " *"
         rows.append([name, status, *(_cell_text(entry, c) for c in cols)])
@@ -356,7 +367,7 @@ def format_table(summary: Mapping[str, Any]) -> str:
     lines = [line(header), "  ".join("-" * w for w in widths)]
     lines += [line(r) for r in rows]
     if best is not None:
-        lines.append("* least conservative safe filter: smallest constr_margin_N with viol 0")
+        lines.append("* least conservative safe filter: smallest constr_margin_N with viol 0 over the full horizon")
     return "\n".join(lines)
 
 
@@ -402,13 +413,17 @@ def _verdict_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str,
         return "<p class=\"verdict\">No filter results in this summary.</p>\n"
     bad = [n for n, e in filters.items() if is_violating(e)]
     unknown = [n for n, e in filters.items() if _number(e.get("violations")) is None]
-    safe = len(filters) - len(bad) - len(unknown)
+    short = [n for n, e in filters.items() if safety_status(e) == "incomplete"]
+    safe = len(filters) - len(bad) - len(unknown) - len(short)
     parts = [f"<b>{safe} of {len(filters)}</b> filters kept f_c ≥ f_limit at every step"]
     if bad:
         parts.append("violated: " + ", ".join(
             f"<b>{_esc(n)}</b> ({_esc(format_value(filters[n].get('violations'), 'd'))} steps, "
             f"up to {_esc(format_value(filters[n].get('max_violation_N'), '.3f'))} N)"
             for n in bad))
+    if short:
+        parts.append("no violation but the reported episode stopped before the horizon "
+                     "(learning did not finish): " + ", ".join(f"<b>{_esc(n)}</b>" for n in short))
     if unknown:
         parts.append("no violation count: " + ", ".join(_esc(n) for n in unknown))
     best = best_filter(summary)
@@ -454,7 +469,8 @@ def _summary_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str,
         status = safety_status(entry)
         classes = [status] + (["best"] if name == best else [])
         badge = {"violating": "<span class=\"badge bad\">violated</span>",
-                 "safe": "<span class=\"badge ok\">safe</span>"}.get(status, "")
+                 "safe": "<span class=\"badge ok\">safe</span>",
+                 "incomplete": "<span class=\"badge inc\">incomplete</span>"}.get(status, "")
         if name == best:
             badge += "<span class=\"badge best\">least conservative</span>"
         cells = [f"<td class=\"name\">{_esc(name)}{badge}</td>"]

@@ -279,3 +279,19 @@ def test_format_table_survives_missing_keys_and_none():
     assert [line.split()[0] for line in lines[2:]] == ["x", "y", "z"]
     assert MISSING in lines[2]
     assert format_table({}).splitlines()[0].startswith("filter")
+
+
+def test_incomplete_final_episode_is_not_called_safe(tmp_path):
+    from robot_safety.report import best_filter, format_table, safety_status, write_report
+
+    summary = {"scenario": "t", "plant": "point_mass", "f_limit_N": -8.0, "filters": {
+        "gpcbf": {"violations": 0, "completed": False, "constrained_mean_margin_N": 0.01,
+                  "max_violation_N": 0.0},
+        "cbf": {"violations": 0, "completed": True, "constrained_mean_margin_N": 0.5,
+                "max_violation_N": 0.0},
+    }}
+    assert safety_status(summary["filters"]["gpcbf"]) == "incomplete"
+    assert best_filter(summary) == "cbf"  # the truncated run's small margin does not count
+    assert "INCOMPLETE" in format_table(summary)
+    html = write_report(summary, tmp_path).read_text()
+    assert "incomplete" in html and "stopped before the horizon" in html

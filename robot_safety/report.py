@@ -367,7 +367,8 @@ def format_table(summary: Mapping[str, Any]) -> str:
     lines = [line(header), "  ".join("-" * w for w in widths)]
     lines += [line(r) for r in rows]
     if best is not None:
-        lines.append("* least conservative safe filter: smallest constr_margin_N with viol 0 over the full horizon")
+        lines.append("* least conservative safe filter: smallest constr_margin_N with viol 0 over "
+                     "the full horizon")
     return "\n".join(lines)
 
 

@@ -47,6 +47,7 @@ def test_panda_case2_nominal_violates_gp_filters_do_not(panda2):
     for name in ("gpcbf", "gpracbf"):
         assert f[name]["violations"] == 0
         assert f[name]["episodes"] >= 2 and f[name]["gp_points"] > 0
+        assert f[name]["completed"]
     # aCBF: k_hat driven to the bottom of Theta, alpha = 0 guards only h(x, theta_hat)
     assert f["acbf"]["violations"] > 100
     # GPRaCBF's residual (against the adapted theta_hat) gets a smaller fitted amplitude and a

@@ -53,6 +53,7 @@ def test_case2_gp_filters_safe_after_learning(case2):
         assert s[name]["violations"] == 0
         assert s[name]["infeasible_steps"] == 0
         assert s[name]["episodes"] >= 2 and s[name]["gp_points"] > 0
+        assert s[name]["completed"]  # the reported episode ran the whole horizon
     # Fig. 3: smaller posterior sigma for GPRaCBF (its residual's fitted amplitude is smaller)
     assert s["gpracbf"]["gp_sigma_mean"] < s["gpcbf"]["gp_sigma_mean"]
     assert s["gpracbf"]["gp_amplitudes"][0] < s["gpcbf"]["gp_amplitudes"][0]

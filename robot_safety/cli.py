@@ -6,14 +6,13 @@ Exit codes: 0 success, 2 bad input (config, CLI argument, file), 1 internal erro
 from __future__ import annotations
 
 import argparse
-import difflib
 import logging
 import sys
 import traceback
 from pathlib import Path
 
-from robot_safety.config import FILTER_NAMES, bundled_configs, load_config
-from robot_safety.errors import RobotSafetyError
+from robot_safety.config import FILTER_NAMES, bundled_configs, check_filter_name, load_config
+from robot_safety.errors import ConfigError, RobotSafetyError
 
 DEFAULT_CONFIG = "panda_case2"
 DEFAULT_FILTER = "gpracbf"
@@ -36,11 +35,10 @@ def _filters_arg(text: str) -> list[str]:
 
 
 def _filter_arg(name: str) -> str:
-    if name not in FILTER_NAMES:
-        hint = difflib.get_close_matches(name, FILTER_NAMES, n=1)
-        extra = f" — did you mean '{hint[0]}'?" if hint else ""
-        raise argparse.ArgumentTypeError(
-            f"unknown filter '{name}'{extra} (allowed: {', '.join(FILTER_NAMES)})")
+    try:
+        check_filter_name(name, "filter")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("filter: ")) from None
     return name
 
 

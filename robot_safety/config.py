@@ -7,7 +7,6 @@ and non-physical values raise :class:`~robot_safety.errors.ConfigError` before a
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import types
 import typing
@@ -18,7 +17,7 @@ from typing import Any
 
 import tomllib
 
-from robot_safety.errors import ConfigError
+from robot_safety.errors import ConfigError, did_you_mean
 
 FILTER_NAMES: tuple[str, ...] = ("none", "cbf", "acbf", "racbf", "gpcbf", "gpracbf")
 
@@ -241,6 +240,13 @@ class ScenarioConfig:
     replay: ReplayConfig = field(default_factory=ReplayConfig)
 
 
+def check_filter_name(name: str, where: str) -> None:
+    """Raise :class:`ConfigError` for a name not in :data:`FILTER_NAMES` (``where``: key/flag)."""
+    if name not in FILTER_NAMES:
+        raise ConfigError(f"{where}: unknown filter '{name}'{did_you_mean(name, FILTER_NAMES)} "
+                          f"(allowed: {', '.join(FILTER_NAMES)})")
+
+
 def config_reference() -> str:
     """Markdown reference of every config key: path, type, default, allowed values, meaning."""
     lines = ["# Configuration keys", "",
@@ -302,11 +308,9 @@ def resolve_config_path(name_or_path: str) -> Path:
         return path
     if path.suffix == ".toml" or "/" in name_or_path:
         raise ConfigError(f"config file '{name_or_path}' does not exist")
-    hint = difflib.get_close_matches(name_or_path, list(bundled), n=1)
-    extra = f" — did you mean '{hint[0]}'?" if hint else ""
     raise ConfigError(
-        f"unknown config '{name_or_path}'{extra} (bundled: {', '.join(bundled)}; "
-        "or give a path to a .toml file)"
+        f"unknown config '{name_or_path}'{did_you_mean(name_or_path, bundled)} (bundled: "
+        f"{', '.join(bundled)}; or give a path to a .toml file)"
     )
 
 
@@ -380,10 +384,9 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in data:
         if key not in fields:
-            hint = difflib.get_close_matches(key, list(fields), n=1)
-            extra = f" — did you mean '{prefix}{hint[0]}'?" if hint else ""
             raise ConfigError(
-                f"unknown key '{prefix}{key}'{extra} (allowed here: {', '.join(fields)})"
+                f"unknown key '{prefix}{key}'{did_you_mean(key, fields, prefix)} (allowed here: "
+                f"{', '.join(fields)})"
             )
     kwargs: dict[str, Any] = {}
     for name in fields:
@@ -437,8 +440,7 @@ def _validate(value: Any, meta: Any, path: str) -> None:
         return
     choices = meta.get("choices")
     if choices is not None and value not in choices:
-        hint = difflib.get_close_matches(str(value), [str(c) for c in choices], n=1)
-        extra = f" — did you mean '{hint[0]}'?" if hint else ""
+        extra = did_you_mean(str(value), map(str, choices))
         raise ConfigError(f"{path}: '{value}' is not allowed{extra} (allowed: "
                           f"{', '.join(map(str, choices))})")
     length = meta.get("length")
@@ -462,11 +464,7 @@ def _validate(value: Any, meta: Any, path: str) -> None:
 def _cross_check(cfg: ScenarioConfig) -> None:
     """Checks that involve several keys."""
     for name in cfg.filters:
-        if name not in FILTER_NAMES:
-            hint = difflib.get_close_matches(name, FILTER_NAMES, n=1)
-            extra = f" — did you mean '{hint[0]}'?" if hint else ""
-            raise ConfigError(f"filters: unknown filter '{name}'{extra} "
-                              f"(allowed: {', '.join(FILTER_NAMES)})")
+        check_filter_name(name, "filters")
     p = cfg.profile
     if len(p.times) != len(p.forces) or len(p.times) < 1:
         raise ConfigError(f"profile.times and profile.forces must have the same non-zero length "

@@ -2,6 +2,15 @@
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
+
+
+def did_you_mean(name: str, options: Iterable[str], prefix: str = "") -> str:
+    """`` — did you mean '<prefix><closest>'?`` for the nearest valid option, or ``""``."""
+    hint = difflib.get_close_matches(name, list(options), n=1)
+    return f" — did you mean '{prefix}{hint[0]}'?" if hint else ""
+
 
 class RobotSafetyError(Exception):
     """Base class of every error raised by robot_safety."""

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
 
-from robot_safety.errors import ConfigError
+from robot_safety.errors import ConfigError, did_you_mean
 
 ARM_JOINTS: tuple[str, ...] = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS: tuple[str, ...] = ("panda_finger_joint1", "panda_finger_joint2")
@@ -33,10 +32,8 @@ class PandaArm:
         """Id of frame ``name``; raises :class:`ConfigError` naming close matches."""
         if not self.model.existFrame(name):
             names = [f.name for f in self.model.frames]
-            hint = difflib.get_close_matches(name, names, n=1)
-            extra = f" — did you mean '{hint[0]}'?" if hint else ""
             raise ConfigError(f"panda.frame: frame '{name}' does not exist in the Panda "
-                              f"model{extra}")
+                              f"model{did_you_mean(name, names)}")
         return int(self.model.getFrameId(name))
 
 

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robot_safety.config import ContactTrueConfig
+
 
 class ContactModel(ABC):
     """A normal contact law ``f_c(x, xdot)`` [N]."""
@@ -73,3 +75,10 @@ class HuntCrossley(ContactModel):
             return 0.0
         xn = float(np.power(x, self.exponent))
         return min(0.0, -self.stiffness * xn - self.damping * xdot * xn)
+
+
+def make_contact_law(cfg: ContactTrueConfig) -> ContactModel:
+    """The TRUE contact law named by ``contact.true`` (shared by every plant)."""
+    if cfg.law == "kelvin_voigt":
+        return KelvinVoigt(stiffness=cfg.k, damping=cfg.b)
+    return HuntCrossley(stiffness=cfg.k, damping=cfg.b, exponent=cfg.n)

@@ -132,7 +132,6 @@ class BarrierFilter(SafetyFilter):
         self.alpha, self.u_min, self.u_max = alpha, u_min, u_max
         self._solve: SolverFn = make_solver(solver, self.is_socp)
         self._terms: BarrierTerms | None = None
-        self._h = 0.0
         self._gp_mean = np.zeros(2)
 
     # -- pieces a subclass may override ---------------------------------------------------
@@ -152,7 +151,7 @@ class BarrierFilter(SafetyFilter):
     def build(self, meas: AxisState, u_nom: float) -> ScalarSafetyProblem:
         """The step's safety problem (inspectable before solving)."""
         terms = self.barrier.terms(meas.x, meas.xdot, meas.f, self.theta_hat)
-        self._terms, self._h = terms, terms.h
+        self._terms = terms
         mean, beta, R = self.gp_terms(np.array([meas.x, meas.xdot]))
         self._gp_mean = mean
         lam = self.lam(terms)
@@ -162,6 +161,13 @@ class BarrierFilter(SafetyFilter):
         b = terms.lg + float(mean[1])
         return ScalarSafetyProblem(u_nom=u_nom, a=a, b=b, u_min=self.u_min, u_max=self.u_max,
                                    beta=beta, R=R)
+
+    @property
+    def last_terms(self) -> BarrierTerms:
+        """Barrier terms of the last :meth:`build` (the state the adaptation updates at)."""
+        if self._terms is None:
+            raise RuntimeError(f"{self.name}: no step built yet")
+        return self._terms
 
     def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
@@ -175,6 +181,7 @@ class BarrierFilter(SafetyFilter):
         mu = float(self._gp_mean[0] + self._gp_mean[1] * sol.u)
         R = prob.R
         sigma = math.hypot(R[0, 0] + R[0, 1] * sol.u, R[1, 0] + R[1, 1] * sol.u)
-        return FilterOutput(u=sol.u, feasible=sol.feasible, h=self._h, constraint=sol.constraint,
+        return FilterOutput(u=sol.u, feasible=sol.feasible, h=self.last_terms.h,
+                            constraint=sol.constraint,
                             gp_mu=mu, gp_sigma=sigma, solve_time_s=time.perf_counter() - t0,
                             status=sol.status)

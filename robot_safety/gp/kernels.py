@@ -7,6 +7,17 @@ import numpy as np
 _D2_CUTOFF = -2.0 * np.log(1e-30)  # exp(-d2 / 2) < 1e-30 beyond this
 
 
+def se_correlation(d2: np.ndarray) -> np.ndarray:
+    """``exp(-d2 / 2)`` of scaled squared distances, with correlations below 1e-30 set to 0.
+
+    Those change nothing numerically, but left in they seed subnormal floats in the Cholesky
+    factor and its triangular solves, which the FPU handles ~100x slower.
+    """
+    r = np.exp(-0.5 * np.clip(d2, 0.0, None))
+    r[d2 > _D2_CUTOFF] = 0.0
+    return r
+
+
 class SquaredExponential:
     """``k(s, s') = sigma_f^2 exp(-0.5 |(s - s') / l|^2)``.
 
@@ -26,12 +37,7 @@ class SquaredExponential:
         sa = np.atleast_2d(a) / self.length_scales
         sb = np.atleast_2d(b) / self.length_scales
         d2 = (np.sum(sa * sa, 1)[:, None] + np.sum(sb * sb, 1)[None, :] - 2.0 * sa @ sb.T)
-        k = np.exp(-0.5 * np.clip(d2, 0.0, None))
-        # Correlations below 1e-30 are set to exactly 0: they change nothing numerically, but
-        # left in they seed subnormal floats in the Cholesky factor and its triangular solves,
-        # which the FPU handles ~100x slower.
-        k[d2 > _D2_CUTOFF] = 0.0
-        return self.amplitude**2 * k
+        return self.amplitude**2 * se_correlation(d2)
 
     def diag_value(self) -> float:
         """``k(s, s)`` (stationary)."""

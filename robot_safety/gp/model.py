@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 
-from robot_safety.gp.kernels import _D2_CUTOFF, ADPKernel, SquaredExponential
+from robot_safety.gp.kernels import ADPKernel, SquaredExponential, se_correlation
 
 
 @dataclass(frozen=True)
@@ -204,8 +204,7 @@ class ADPGaussianProcess:
         S_scaled, W, Walpha, Kinv, G = self._prepare_fast()
         d = S_scaled - s / self.length_scales
         d2 = np.einsum("ij,ij->i", d, d)
-        r = np.exp(-0.5 * d2)
-        r[d2 > _D2_CUTOFF] = 0.0
+        r = se_correlation(d2)
         mean = Walpha @ r
         Ks = r[:, None] * W
         S = G - Ks.T @ (Kinv @ Ks)

@@ -12,9 +12,9 @@ import numpy as np
 import pinocchio as pin
 
 from robot_safety.config import ModelErrorConfig, ScenarioConfig
+from robot_safety.contact import make_contact_law
 from robot_safety.errors import ConfigError, ScenarioError
 from robot_safety.plants.base import AxisPlant, AxisState
-from robot_safety.plants.point_mass import make_contact_law
 from robot_safety.robot import load_panda_arm
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

@@ -4,16 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from robot_safety.config import ContactTrueConfig, ScenarioConfig
-from robot_safety.contact import ContactModel, HuntCrossley, KelvinVoigt
+from robot_safety.config import ScenarioConfig
+from robot_safety.contact import make_contact_law
 from robot_safety.plants.base import AxisPlant, AxisState
-
-
-def make_contact_law(cfg: ContactTrueConfig) -> ContactModel:
-    """The TRUE contact law named by ``contact.true``."""
-    if cfg.law == "kelvin_voigt":
-        return KelvinVoigt(stiffness=cfg.k, damping=cfg.b)
-    return HuntCrossley(stiffness=cfg.k, damping=cfg.b, exponent=cfg.n)
 
 
 class PointMassPlant(AxisPlant):

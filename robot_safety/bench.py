@@ -55,7 +55,9 @@ def _load_gp(filt: object, points: int, rng: np.random.Generator) -> None:
         return
     S = np.column_stack([rng.uniform(0.0, 0.014, points), rng.normal(0.0, 0.02, points)])
     U = rng.uniform(0.0, 14.0, points)
-    res.gp.set_data(S, U, rng.normal(0.0, 5.0, points))
+    dphi = rng.normal(0.0, [2e-5, 5e-4], (points, 2))  # 20-step windows of a slow press
+    df = rng.normal(0.0, 0.1, points)
+    res.set_windows(S, U, dphi, df, np.full(points, 0.02), filt.theta_hat)  # type: ignore[attr-defined]
 
 
 def run_bench(points: int = 300, steps: int = 2000, arm: bool = False,
@@ -108,6 +110,8 @@ def _arm_rows(points: int, steps: int, rng: np.random.Generator) -> list[BenchRo
     from robot_safety.plants.panda import PandaPlant
     from robot_safety.profiles import ForceProfile
 
+    # A bare loop, not sim.run_episode: this times plant + inner loop + filter without the
+    # per-step recording of trajectories.
     cfg = load_config("panda_case2")
     rows = []
     profile = ForceProfile(cfg.profile)

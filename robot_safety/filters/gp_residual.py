@@ -82,6 +82,16 @@ class GPResidual:
         measured = (-(dphi @ theta_ref) if self.barrier.mode == "model" else df) / T
         return measured - model
 
+    def set_windows(self, S: np.ndarray, U: np.ndarray, dphi: np.ndarray, df: np.ndarray,
+                    T: np.ndarray, theta_ref: np.ndarray) -> None:
+        """Replace all data by the given windows (see :meth:`targets`) and refactor the GP."""
+        self._S, self._U = np.asarray(S, float).reshape(-1, 2), np.asarray(U, float).ravel()
+        self._dphi, self._df = np.asarray(dphi, float).reshape(-1, 2), np.asarray(df, float)
+        self._T, self._eps = np.asarray(T, float), np.zeros(len(self._U))
+        self.gp.set_data(self._S, self._U, self.targets(self._S, self._U, self._dphi,
+                                                        self._df, self._T, theta_ref))
+        self._update_beta()
+
     def retarget(self, theta_ref: np.ndarray) -> None:
         """Recompute all targets with a new ``theta_ref`` (the factor is unchanged)."""
         if self.n_points:

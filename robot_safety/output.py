@@ -13,9 +13,6 @@ from robot_safety.config import ScenarioConfig
 from robot_safety.fileio import write_atomic, write_text_atomic
 from robot_safety.sim import RunResult
 
-ADAPTIVE = {"acbf", "racbf", "gpracbf"}
-GP_FILTERS = {"gpcbf", "gpracbf"}
-
 
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
@@ -44,9 +41,9 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
 def trajectory_arrays(run: RunResult, cfg: ScenarioConfig) -> dict[str, np.ndarray]:
     """The arrays of ``trajectory.npz`` for a run's reported episode."""
     traj = dict(run.final.trajectory)
-    if run.filter_name not in ADAPTIVE:
+    if not run.adaptive:
         traj.pop("theta_hat", None)
-    if run.filter_name not in GP_FILTERS:
+    if not run.uses_gp:
         traj.pop("gp_mu", None)
         traj.pop("gp_sigma", None)
     traj.update(run.constants)

@@ -61,6 +61,8 @@ class RunResult:
     episodes: list[EpisodeResult]
     filter_stats: dict[str, object]
     constants: dict[str, np.ndarray]
+    adaptive: bool = False
+    uses_gp: bool = False
 
     @property
     def final(self) -> EpisodeResult:
@@ -165,4 +167,5 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
             if progress is not None:
                 progress(f"{filter_name}: episode {i + 1} {ep.stop_reason}; GP points "
                          f"{filt.stats().get('gp_points', 0)}")
-    return RunResult(filter_name, episodes, filt.stats(), {**plant.constants(), **filt.arrays()})
+    return RunResult(filter_name, episodes, filt.stats(), {**plant.constants(), **filt.arrays()},
+                     adaptive=filt.adaptive, uses_gp=filt.is_socp)

@@ -30,6 +30,7 @@ class ACBF(BarrierFilter):
     """
 
     name = "acbf"
+    adaptive = True
 
     def __init__(self, barrier: ContactForceBarrier, estimator: ParameterEstimator,
                  alpha: float, u_min: float, u_max: float, solver: str = "auto",

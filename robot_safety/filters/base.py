@@ -69,11 +69,13 @@ class SafetyFilter:
         name: registry name.
         is_socp: whether the filter solves an SOCP (GP filters).
         learns: whether the filter runs episodic learning.
+        adaptive: whether ``theta_hat`` is adapted (otherwise it is the fixed model).
     """
 
     name = "none"
     is_socp = False
     learns = False
+    adaptive = False
 
     def __init__(self, barrier: ContactForceBarrier, theta0: np.ndarray) -> None:
         self.barrier = barrier

@@ -121,7 +121,7 @@ def _arm_rows(points: int, steps: int, rng: np.random.Generator) -> list[BenchRo
         _load_gp(filt, points, rng)
         nominal = NominalForceController(cfg.nominal, cfg.sim.dt)
         plant.reset(np.random.default_rng(1))
-        n = int(round(cfg.sim.duration / cfg.sim.dt))
+        n = cfg.sim.n_steps
         times = np.empty(n)
         t_start = time.perf_counter()
         for k in range(n):

@@ -40,6 +40,11 @@ class SimConfig:
     dt: float = _f(0.001, doc="control period [s]", gt=0.0, le=0.05)
     duration: float = _f(10.0, doc="episode horizon [s]", gt=0.0, le=600.0)
 
+    @property
+    def n_steps(self) -> int:
+        """Control steps in one episode."""
+        return int(round(self.duration / self.dt))
+
 
 @dataclass(frozen=True)
 class ContactTrueConfig:

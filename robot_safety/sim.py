@@ -74,7 +74,7 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
                  nominal: NominalForceController, profile: ForceProfile,
                  rng: np.random.Generator, learning: bool,
                  progress: ProgressFn | None) -> tuple[EpisodeResult, list[StepRecord]]:
-    n_steps = int(round(cfg.sim.duration / cfg.sim.dt))
+    n_steps = cfg.sim.n_steps
     dt = cfg.sim.dt
     plant.reset(rng)
     nominal.reset()
@@ -146,7 +146,7 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
     filt = make_filter(filter_name, cfg, plant.mass)
     nominal = NominalForceController(cfg.nominal, cfg.sim.dt)
     profile = ForceProfile(cfg.profile)
-    n_steps = int(round(cfg.sim.duration / cfg.sim.dt))
+    n_steps = cfg.sim.n_steps
     episodes: list[EpisodeResult] = []
     max_ep = cfg.learning.max_episodes if filt.learns else 1
     for i in range(max_ep):

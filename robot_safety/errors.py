@@ -35,5 +35,11 @@ class SolverUnavailableError(RobotSafetyError, ImportError):
     """A solver backend was requested but its package is not installed."""
 
 
+def require_backend(module: object, package: str) -> None:
+    """Raise :class:`SolverUnavailableError` with the install command if ``module`` is None."""
+    if module is None:
+        raise SolverUnavailableError(f"{package} is not installed: pip install {package}")
+
+
 class GammaConditionError(ConfigError):
     """The RaCBF gain violates condition (27): lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)."""

@@ -81,3 +81,11 @@ def test_infeasible_uses_fallback_and_never_nan():
 def test_make_solver_rejects_proxsuite_for_socp():
     with pytest.raises(ValueError, match="proxsuite"):
         make_solver("proxsuite", is_socp=True)
+
+
+def test_missing_backend_names_the_install_command():
+    from robot_safety.errors import SolverUnavailableError, require_backend
+
+    with pytest.raises(SolverUnavailableError, match="pip install clarabel"):
+        require_backend(None, "clarabel")
+    require_backend(object(), "clarabel")  # present: no error

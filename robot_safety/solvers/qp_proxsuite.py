@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from robot_safety.errors import SolverUnavailableError
+from robot_safety.errors import require_backend
 from robot_safety.solvers.problem import ScalarSafetyProblem, Solution, finalize
 
 try:
@@ -21,8 +21,7 @@ class ProxsuiteQP:
     name = "proxsuite"
 
     def __init__(self) -> None:
-        if proxsuite is None:
-            raise SolverUnavailableError("proxsuite is not installed: pip install proxsuite")
+        require_backend(proxsuite, "proxsuite")
         self._qp = proxsuite.proxqp.dense.QP(1, 0, 2)
         self._qp.settings.eps_abs = 1e-10
         self._qp.settings.eps_rel = 0.0

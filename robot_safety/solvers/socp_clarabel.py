@@ -13,7 +13,7 @@ import time
 import numpy as np
 from scipy import sparse
 
-from robot_safety.errors import SolverUnavailableError
+from robot_safety.errors import require_backend
 from robot_safety.solvers.problem import ScalarSafetyProblem, Solution, finalize
 
 try:
@@ -28,8 +28,7 @@ class ClarabelSOCP:
     name = "clarabel"
 
     def __init__(self) -> None:
-        if clarabel is None:
-            raise SolverUnavailableError("clarabel is not installed: pip install clarabel")
+        require_backend(clarabel, "clarabel")
         self._settings = clarabel.DefaultSettings()
         self._settings.verbose = False
         self._settings.presolve_enable = False

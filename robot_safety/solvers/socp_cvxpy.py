@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from robot_safety.errors import SolverUnavailableError
+from robot_safety.errors import require_backend
 from robot_safety.solvers.problem import ScalarSafetyProblem, Solution, finalize
 
 try:
@@ -18,18 +18,13 @@ except ImportError:  # pragma: no cover - dependency of the package
     cp = None  # type: ignore[assignment]
 
 
-def _require() -> None:
-    if cp is None:
-        raise SolverUnavailableError("cvxpy is not installed: pip install cvxpy")
-
-
 class CvxpyParametric:
     """``min 0.5 (u - u_nom)^2 s.t. beta |R0 + R1 u| <= a + b u`` with cp.Parameters (DPP)."""
 
     name = "cvxpy"
 
     def __init__(self) -> None:
-        _require()
+        require_backend(cp, "cvxpy")
         self._u = cp.Variable()
         self._unom = cp.Parameter()
         self._a = cp.Parameter()
@@ -62,7 +57,7 @@ class CvxpyParametric:
 
 def solve_cvxpy_rebuilt(p: ScalarSafetyProblem) -> Solution:
     """Build a fresh cvxpy problem and solve it (naive baseline)."""
-    _require()
+    require_backend(cp, "cvxpy")
     t0 = time.perf_counter()
     u = cp.Variable()
     br = p.beta * p.R

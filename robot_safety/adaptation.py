@@ -49,19 +49,28 @@ class ParameterEstimator:
         return self._tightening
 
     def check_condition(self, h_r0: float) -> None:
-        """Condition (27): ``lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)``.
+        """The tightening must not exceed ``h_r0``: ``0.5 vartheta^T Gamma^-1 vartheta <= h_r0``.
+
+        This is what the proof of Theorem 4.1 uses (the tightened set (9) is non-empty and the
+        composite barrier starts non-negative where ``h_r >= h_r0``). The paper's condition (27),
+        ``lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)``, is sufficient for it but forces the
+        same large gain on every parameter; per parameter, ``Gamma_i = vartheta_i^2 / h_r0``
+        already meets it with two parameters, so the damping gain can be ~100x smaller than the
+        stiffness gain.
 
         Raises:
-            GammaConditionError: when Gamma is too small, naming the smallest admissible value.
+            GammaConditionError: when the tightening exceeds ``h_r0``, naming per-parameter gains
+                that satisfy it.
         """
-        need = float(self.vartheta @ self.vartheta) / (2.0 * h_r0)
-        have = float(np.min(self.gamma))
-        if have < need:
+        c = self.tightening()
+        if c > h_r0 * (1.0 + 1e-12):
+            n = len(self.vartheta)
+            need = [float(v * v * n / (2.0 * h_r0)) for v in self.vartheta]
             raise GammaConditionError(
-                f"adaptation.gamma: lambda_min(Gamma) = {have:g} violates condition (27) "
-                f"lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0) = {need:g} (vartheta = "
-                f"{self.vartheta.tolist()}, h_r0 = {h_r0:g}); raise adaptation.gamma to at "
-                f"least {need:g}, raise adaptation.h_r0, or narrow theta_min/theta_max"
+                f"adaptation.gamma = {self.gamma.tolist()}: the RaCBF tightening 0.5 vartheta^T "
+                f"Gamma^-1 vartheta = {c:.4g} N exceeds adaptation.h_r0 = {h_r0:g} N (vartheta = "
+                f"{self.vartheta.tolist()}); e.g. gamma = [{', '.join(f'{g:.6g}' for g in need)}] "
+                f"meets it, or raise adaptation.h_r0, or narrow theta_min/theta_max"
             )
 
     def active_gain(self, lF: np.ndarray) -> np.ndarray:

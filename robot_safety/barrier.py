@@ -10,7 +10,8 @@ Barrier ``h`` on the contact force (safe: ``f_c >= f_limit``, eq. 45), in one of
 * ``model`` (the paper's): ``h_r(s, theta) = -theta^T phi(s) - f_limit`` — the model force minus
   the limit; ``dh/ds = -theta^T``, ``dh/dtheta = -phi^T``.
 * ``measured``: ``h = f_meas - f_limit`` — the sensed force; the model supplies only the gradient
-  ``dh/ds = -theta^T``; ``dh/dtheta = 0``.
+  ``dh/ds = -theta^T``; ``dh/dtheta = 0``. The force driving the axis is the measured one, so
+  ``hdot = -k xdot - (b/m)(u + f_meas)``: ``L_f h = -k xdot - (b/m) f_meas``, ``L_F h = 0``.
 
 Lie derivatives with ``dh/ds = [-k, -b]``: ``L_f h = -k xdot``, ``L_F h = (b/m) phi^T`` (a row
 of shape (2,)), ``L_g h = -b/m``. Out of contact (``x <= 0``) the model force is zero (eq. 41),
@@ -82,15 +83,16 @@ class ContactForceBarrier:
         k, b = float(theta[0]), float(theta[1])
         bm = b / self.mass
         cm = bm if x > 0.0 else 0.0  # F(s) = 0 out of contact: the model force is 0 there (41)
-        model = self.mode == "model"
-        return BarrierTerms(  # plain floats first: this runs every control step
-            h=(-k * x - b * xdot - self.f_limit) if model else (f_meas - self.f_limit),
-            dh_ds=np.array([-k, -b]),
-            dh_dtheta=np.array([-x, -xdot]) if model else np.zeros(2),
-            lf=-k * xdot,
-            lF=np.array([cm * x, cm * xdot]),
-            lg=-bm,
-        )
+        if self.mode == "model":
+            return BarrierTerms(  # plain floats first: this runs every control step
+                h=-k * x - b * xdot - self.f_limit, dh_ds=np.array([-k, -b]),
+                dh_dtheta=np.array([-x, -xdot]), lf=-k * xdot,
+                lF=np.array([cm * x, cm * xdot]), lg=-bm)
+        # measured: the force that drives the axis is measured, xddot = (u + f_meas) / m, so
+        # the drift holds f_meas and no parameter enters it (no F(s) theta term)
+        return BarrierTerms(h=f_meas - self.f_limit, dh_ds=np.array([-k, -b]),
+                            dh_dtheta=np.zeros(2), lf=-k * xdot - bm * f_meas, lF=np.zeros(2),
+                            lg=-bm)
 
     def hdot_model(self, terms: BarrierTerms, theta: np.ndarray, u: float) -> float:
         """Model prediction ``dh/ds (f + F theta + g u)`` of the barrier rate [N/s]."""

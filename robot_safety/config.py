@@ -110,8 +110,9 @@ class NominalConfig:
 class FilterConfig:
     """Settings shared by every safety filter."""
 
-    barrier: str = _f("model", choices=("model", "measured"),
-                      doc="h on the model force (paper) or on the measured force")
+    barrier: str = _f("model", choices=("model", "measured", "force_bound"),
+                      doc="h on the model force (paper), on the measured force, or (gpcbf, "
+                      "gpracbf) on a certified lower bound of the true force")
     alpha: float = _f(50.0, doc="linear class-K gain alpha(h) = alpha h [1/s]", gt=0.0)
     acbf_alpha: float = _f(0.0, doc="aCBF class-K gain; 0 is Taylor & Ames' condition [1/s]",
                            ge=0.0)
@@ -125,7 +126,9 @@ class FilterConfig:
 class AdaptationConfig:
     """Parameter adaptation (eq. 26) and the RaCBF tightening (eq. 9, 27)."""
 
-    gamma: list[float] = _f([3.0e4, 3.0e4], doc="diagonal of Gamma", length=2)
+    gamma: list[float] = _f([6.0e4, 625.0], doc="diagonal of Gamma (per parameter: the "
+                            "tightening 0.5 vartheta^T Gamma^-1 vartheta must be <= h_r0)",
+                            length=2)
     theta_min: list[float] = _f([900.0, 5.0], doc="lower corner of the parameter box Theta",
                                 length=2)
     theta_max: list[float] = _f([1200.0, 30.0], doc="upper corner of the parameter box Theta",
@@ -160,6 +163,50 @@ class GPConfig:
 
 
 @dataclass(frozen=True)
+class ForceBoundConfig:
+    """The certified barrier on a lower bound of the TRUE force (``filter.barrier = force_bound``).
+
+    A Kelvin-Voigt trend plus a GP on the force residual (stiffness and damping errors varying
+    over the state) learned from the force sensor, an exponential CBF of relative degree two on
+    the bound, and an ADP-kernel GP on the outer loop's acceleration residual ``w(s, u)`` (the
+    cone of the SOCP).
+    """
+
+    alpha1: float = _f(20.0, doc="exponential-CBF gain of h_0; damping must be <= |h_0'|/alpha1 "
+                       "[1/s]", gt=0.0)
+    alpha2: float = _f(50.0, doc="exponential-CBF gain of psi [1/s]", gt=0.0)
+    max_speed: float = _f(0.05, doc="largest penetration rate the filter admits (a velocity "
+                          "barrier with gain alpha2; bounds the curvature term of the CBF) "
+                          "[m/s]", gt=0.0)
+    beta: float = _f(2.0, doc="confidence scale of the force bound", gt=0.0, le=10.0)
+    length_scales: list[float] = _f([0.01, 0.05], doc="SE length scales of the force residual "
+                                    "on [x, xdot] [m, m/s]", length=2, gt=0.0)
+    amplitude: list[float] = _f([1000.0, 20.0], doc="prior std of the stiffness error [N/m] and "
+                                "the damping error [N s/m]", length=2, gt=0.0)
+    noise_std: float = _f(0.03, doc="force-sample noise of the residual GP [N]", gt=0.0)
+    stiffness_floor: float = _f(5.0, doc="floor of the stiffness error's posterior std [N/m]",
+                                ge=0.0)
+    fit_amplitude: bool = _f(True, doc="fit both GPs' amplitudes by marginal likelihood per "
+                             "episode (grid 0.01x-100x of the prior)")
+    accel_length_scales: list[float] = _f([0.004, 0.05], doc="SE length scales of the "
+                                          "acceleration-residual GP [m, m/s]", length=2, gt=0.0)
+    accel_amplitude: list[float] = _f([0.5, 0.01], doc="prior std of w's bias [m/s^2] and of "
+                                      "its input gain [m/s^2/N]", length=2, gt=0.0)
+    accel_noise_std: float = _f(0.05, doc="noise of the windowed acceleration samples [m/s^2]",
+                                gt=0.0)
+    accel_beta: float = _f(2.0, doc="confidence scale of the acceleration residual", ge=0.0,
+                           le=10.0)
+    accel_window: int = _f(20, doc="window [steps] of the measured acceleration difference",
+                           ge=1, le=1000)
+    candidate_stride: int = _f(5, doc="steps between candidate data points", ge=1)
+    max_points: int = _f(300, doc="maximum data points of each GP", ge=1, le=5000)
+    points_per_episode: int = _f(40, doc="data points each GP adds per episode", ge=1)
+    converge_tol: float = _f(0.02, doc="learning has converged when an episode's data moved "
+                             "the bound by less than this (mean over its contact states) [N]",
+                             gt=0.0)
+
+
+@dataclass(frozen=True)
 class LearningConfig:
     """Episodic safe learning (Remark 4.1)."""
 
@@ -167,8 +214,12 @@ class LearningConfig:
     min_episodes: int = _f(3, doc="episodes run before a fully feasible one may end learning",
                            ge=1, le=200)
     points_per_episode: int = _f(40, doc="data points added after each episode", ge=1)
-    stop_margin: float = _f(0.0, doc="stop an episode when the measured force margin "
-                            "f_meas - f_limit falls below this [N]")
+    stop_margin: float = _f(0.0, doc="stop an episode when the window mean of the measured "
+                            "margin f_meas - f_limit falls below this plus stop_sigmas noise "
+                            "std-devs of that mean [N]")
+    stop_sigmas: float = _f(4.0, doc="noise std-devs of a window mean in the stop rules [-]",
+                            ge=0.0, le=20.0)
+    stop_window: int = _f(10, doc="steps averaged by the stop rules", ge=1, le=1000)
 
 
 @dataclass(frozen=True)
@@ -242,6 +293,7 @@ class ScenarioConfig:
     adaptation: AdaptationConfig = field(default_factory=AdaptationConfig)
     gp: GPConfig = field(default_factory=GPConfig)
     learning: LearningConfig = field(default_factory=LearningConfig)
+    force_bound: ForceBoundConfig = field(default_factory=ForceBoundConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
 
 

@@ -7,12 +7,14 @@ cannot pull).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 
 from robot_safety.config import ContactTrueConfig
+from robot_safety.errors import ScenarioError
 
 
 class ContactModel(ABC):
@@ -75,6 +77,53 @@ class HuntCrossley(ContactModel):
             return 0.0
         xn = float(np.power(x, self.exponent))
         return min(0.0, -self.stiffness * xn - self.damping * xdot * xn)
+
+
+#: Largest ``omega dt`` of the contact oscillation an integration step may take: semi-implicit
+#: Euler is stable below 2 and its frequency error at 0.3 is below 1 %.
+MAX_OMEGA_DT: float = 0.3
+
+
+def contact_stiffness_at(law: ContactModel, f: float) -> tuple[float, float]:
+    """Local stiffness ``|df/dx|`` [N/m] and damping ``|df/dxdot|`` [N s/m] at static force ``f``.
+
+    Evaluated at the static penetration of ``f`` (the deepest the scenario is meant to go) by a
+    central difference of the law.
+    """
+    x = law.equilibrium_penetration(f)
+    h = 1e-3 * x if x > 0.0 else 1e-9
+    k = abs(law.force(x + h, 0.0) - law.force(max(x - h, 0.0), 0.0)) / (x + h - max(x - h, 0.0))
+    dv = 1e-4
+    b = abs(law.force(x, dv) - law.force(x, -dv)) / (2.0 * dv) if x > 0.0 else 0.0
+    return k, b
+
+
+def check_integrable(law: ContactModel, f_limit: float, mass: float, dt_sub: float,
+                     remedy: str) -> None:
+    """Raise :class:`ScenarioError` when a step of ``dt_sub`` cannot resolve the contact.
+
+    The contact oscillation at twice the limit force, ``omega = sqrt(k / mass)``, must satisfy
+    ``omega dt_sub <= MAX_OMEGA_DT``, and the damping ``b dt_sub / mass <= MAX_OMEGA_DT``.
+
+    Args:
+        law: the TRUE contact law.
+        f_limit: force limit [N].
+        mass: the mass the contact acts on [kg].
+        dt_sub: integration step [s].
+        remedy: what to change, with ``{factor}`` (the step's reduction factor) and ``{mass}``
+            (the smallest mass that passes, [kg]) filled in.
+    """
+    k, b = contact_stiffness_at(law, 2.0 * f_limit)
+    omega_dt = math.sqrt(k / mass) * dt_sub
+    damp_dt = b * dt_sub / mass
+    if omega_dt > MAX_OMEGA_DT or damp_dt > MAX_OMEGA_DT:
+        factor = math.ceil(max(omega_dt, damp_dt) / MAX_OMEGA_DT)
+        mass_needed = max(k * (dt_sub / MAX_OMEGA_DT) ** 2, b * dt_sub / MAX_OMEGA_DT)
+        raise ScenarioError(
+            f"the contact (stiffness {k:.4g} N/m, damping {b:.4g} N s/m at {2 * f_limit:g} N, "
+            f"on {mass:.3g} kg) is too stiff for an integration step of {dt_sub * 1e3:.4g} ms "
+            f"(omega dt = {omega_dt:.3g}, at most {MAX_OMEGA_DT}): "
+            + remedy.format(factor=factor, mass=f"{mass_needed:.3g}"))
 
 
 def make_contact_law(cfg: ContactTrueConfig) -> ContactModel:

@@ -42,4 +42,4 @@ def require_backend(module: object, package: str) -> None:
 
 
 class GammaConditionError(ConfigError):
-    """The RaCBF gain violates condition (27): lambda_min(Gamma) >= |vartheta|^2 / (2 h_r0)."""
+    """The RaCBF gain makes the tightening exceed h_r0: 0.5 vartheta^T Gamma^-1 vartheta > h_r0."""

@@ -50,6 +50,10 @@ def summarize(run: RunResult, f_limit: float) -> dict[str, object]:
                                                    for ep in run.episodes))
     out["violations_all_episodes"] = int(sum(np.sum(ep.trajectory["f_true"] < f_limit)
                                              for ep in run.episodes))
+    out["max_violation_all_episodes_N"] = float(max(
+        (max(0.0, -float(np.min(ep.trajectory["margin"]))) for ep in run.episodes
+         if len(ep.trajectory["margin"])), default=0.0))
+    out["barrier"] = run.barrier
     out.update(run.final.counters)
     if "theta_hat" in final and final["theta_hat"].ndim == 2:
         out["theta_hat_final"] = final["theta_hat"][-1].tolist()

@@ -46,6 +46,8 @@ def trajectory_arrays(run: RunResult, cfg: ScenarioConfig) -> dict[str, np.ndarr
     if not run.uses_gp:
         traj.pop("gp_mu", None)
         traj.pop("gp_sigma", None)
+    if "f_bound" in traj and not np.any(np.isfinite(traj["f_bound"])):
+        traj.pop("f_bound")  # the filter certifies no bound
     traj.update(run.constants)
     traj["f_limit"] = np.array(cfg.f_limit)
     traj["filter"] = np.array(run.filter_name)

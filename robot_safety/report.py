@@ -64,9 +64,14 @@ LEGEND = (
     "over all episodes, when different). "
     "<b>episodes</b>: episodes run; learning filters collect GP data in earlier episodes and "
     "report the last one. "
+    "<b>max violation, all episodes</b>: the same over every episode, learning ones included. "
+    "<b>barrier</b>: what the filter's barrier is on: <i>model</i> (the paper's model force), "
+    "<i>measured</i> (the sensed force) or <i>force_bound</i> (a learned high-probability lower "
+    "bound of the true force). "
     "<b>GP points</b>, <b>GP mean σ</b>, <b>β</b>: size of the GP data set, mean posterior "
-    "standard deviation of the learned barrier-rate residual along the reported episode [N/s], "
-    "and the multiplier β of σ in the filter's robust GP bound. "
+    "standard deviation along the reported episode of what the GP learns — the barrier-rate "
+    "residual [N/s] (model / measured barrier) or the force residual [N] (force bound) — and "
+    "the multiplier β of σ in the filter's robust GP bound. "
     "<b>torque-sat.</b> / <b>vel.-lim.</b> (arm only): steps where the joint torques saturated "
     "or a joint velocity limit acted. Amber: a non-zero count of infeasible, saturated or "
     "limited steps. "
@@ -112,8 +117,9 @@ td { text-align: right; font-variant-numeric: tabular-nums;
      font-size: 13px; }
 th.name, td.name { text-align: left; }
 td.name { font-family: inherit; font-weight: 600; font-size: 14px; }
-table.summary tr.violating td { background: var(--bad); }
-table.summary tr.violating td.name { border-left: 5px solid var(--bad-edge); }
+table.summary tr.violating td, table.summary tr.learning-violation td { background: var(--bad); }
+table.summary tr.violating td.name, table.summary tr.learning-violation td.name {
+  border-left: 5px solid var(--bad-edge); }
 table.summary tr.safe td { background: var(--ok); }
 table.summary tr.incomplete td { background: #fff3e0; }
 table.summary tr.incomplete td.name { border-left: 5px solid var(--warn); }
@@ -172,14 +178,17 @@ class Column:
 COLUMNS = (
     Column("violations", "violations", "steps", "viol", "d"),
     Column("max_violation_N", "max violation", "N", "max_viol_N", ".3f"),
+    Column("max_violation_all_episodes_N", "max violation, all episodes", "N", "max_viol_all_N",
+           ".3f", optional=True),
     Column("min_margin_N", "min margin", "N", "min_margin_N", ".3f"),
     Column("constrained_mean_margin_N", "constrained mean margin", "N", "constr_margin_N",
            ".3f"),
     Column("force_rmse_N", "force RMSE", "N", "rmse_N", ".3f"),
     Column("infeasible_steps", "infeasible", "steps", "infeas", "d"),
     Column("episodes", "episodes", "", "ep", "d"),
+    Column("barrier", "barrier", "", "barrier", "s", optional=True),
     Column("gp_points", "GP points", "", "gp_pts", "d", optional=True),
-    Column("gp_sigma_mean", "GP mean σ", "N/s", "gp_sigma", ".3f", optional=True),
+    Column("gp_sigma_mean", "GP mean σ", "", "gp_sigma", ".3f", optional=True),
     Column("beta", "β", "", "beta", ".3g", optional=True),
     Column("torque_saturated_steps", "torque-sat.", "steps", "tau_sat", "d", optional=True),
     Column("velocity_limit_steps", "vel.-lim.", "steps", "vel_lim", "d", optional=True),
@@ -282,14 +291,19 @@ def is_violating(entry: Mapping[str, Any]) -> bool:
 def safety_status(entry: Mapping[str, Any]) -> str:
     """Safety verdict of one filter's entry.
 
-    ``"violating"`` (violations > 0), ``"safe"`` (none over the full horizon), ``"incomplete"``
-    (none, but the reported episode stopped early: learning did not finish) or ``"unknown"``.
+    ``"violating"`` (violations > 0 in the reported episode), ``"learning-violation"`` (none in
+    the reported episode, but an earlier learning episode violated: on a real robot that
+    happened), ``"incomplete"`` (none, but the reported episode stopped early: learning did not
+    finish), ``"safe"`` (none in any episode, over the full horizon) or ``"unknown"``.
     """
     v = _number(entry.get("violations"))
     if v is None:
         return "unknown"
     if v > 0:
         return "violating"
+    every = _number(entry.get("violations_all_episodes"))
+    if every is not None and every > 0:
+        return "learning-violation"
     return "incomplete" if entry.get("completed") is False else "safe"
 
 
@@ -301,8 +315,8 @@ def best_filter(summary: Mapping[str, Any]) -> str | None:
 
     Returns:
         The name of the filter with the smallest ``constrained_mean_margin_N`` among those with
-        ``violations == 0`` over a complete horizon, or ``None`` if there is none (or no finite
-        margin).
+        ``violations == 0`` in every episode and a complete horizon, or ``None`` if there is none
+        (or no finite margin).
     """
     best: tuple[float, str] | None = None
     for name, entry in _filters(summary).items():
@@ -352,8 +366,9 @@ def format_table(summary: Mapping[str, Any]) -> str:
     header = ["filter", "status", *(c.text for c in cols)]
     rows = []
     for name, entry in filters.items():
-        status = {"violating": "VIOLATED", "safe": "safe",
-                  "incomplete": "INCOMPLETE"}.get(safety_status(entry), MISSING)
+        status = {"violating": "VIOLATED", "safe": "safe", "incomplete": "INCOMPLETE",
+                  "learning-violation": "VIOLATED-IN-LEARNING"}.get(safety_status(entry),
+                                                                      MISSING)
         if name == best:
             status += " *"
         rows.append([name, status, *(_cell_text(entry, c) for c in cols)])
@@ -415,13 +430,19 @@ def _verdict_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str,
     bad = [n for n, e in filters.items() if is_violating(e)]
     unknown = [n for n, e in filters.items() if _number(e.get("violations")) is None]
     short = [n for n, e in filters.items() if safety_status(e) == "incomplete"]
-    safe = len(filters) - len(bad) - len(unknown) - len(short)
+    learned = [n for n, e in filters.items() if safety_status(e) == "learning-violation"]
+    safe = len(filters) - len(bad) - len(unknown) - len(short) - len(learned)
     parts = [f"<b>{safe} of {len(filters)}</b> filters kept f_c ≥ f_limit at every step"]
     if bad:
         parts.append("violated: " + ", ".join(
             f"<b>{_esc(n)}</b> ({_esc(format_value(filters[n].get('violations'), 'd'))} steps, "
             f"up to {_esc(format_value(filters[n].get('max_violation_N'), '.3f'))} N)"
             for n in bad))
+    if learned:
+        parts.append("violated in a learning episode (not in the reported one): " + ", ".join(
+            f"<b>{_esc(n)}</b> (up to "
+            f"{_esc(format_value(filters[n].get('max_violation_all_episodes_N'), '.3f'))} N)"
+            for n in learned))
     if short:
         parts.append("no violation but the reported episode stopped before the horizon "
                      "(learning did not finish): " + ", ".join(f"<b>{_esc(n)}</b>" for n in short))
@@ -470,6 +491,8 @@ def _summary_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str,
         status = safety_status(entry)
         classes = [status] + (["best"] if name == best else [])
         badge = {"violating": "<span class=\"badge bad\">violated</span>",
+                 "learning-violation": "<span class=\"badge bad\">violated while learning"
+                                       "</span>",
                  "safe": "<span class=\"badge ok\">safe</span>",
                  "incomplete": "<span class=\"badge inc\">incomplete</span>"}.get(status, "")
         if name == best:

@@ -30,7 +30,7 @@ def validate_scenario(cfg: ScenarioConfig, filters: list[str]) -> None:
     """
     plant = make_plant(cfg)
     for name in filters:
-        make_filter(name, cfg, plant.mass)
+        make_filter(name, cfg, plant.mass, plant.axis_noise_std)
 
 
 def default_out_dir(cfg: ScenarioConfig) -> Path:

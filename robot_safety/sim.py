@@ -49,7 +49,7 @@ class EpisodeResult:
     steps: int
     stop_reason: str
     trajectory: dict[str, np.ndarray]
-    learning: dict[str, float] = field(default_factory=dict)
+    learning: dict[str, object] = field(default_factory=dict)
     counters: dict[str, int] = field(default_factory=dict)
 
 
@@ -63,11 +63,58 @@ class RunResult:
     constants: dict[str, np.ndarray]
     adaptive: bool = False
     uses_gp: bool = False
+    barrier: str = "model"
 
     @property
     def final(self) -> EpisodeResult:
         """The reported (last) episode."""
         return self.episodes[-1]
+
+
+class StopRule:
+    """When a learning episode stops, before the TRUE force can cross the limit.
+
+    Both tests use the mean of the last ``learning.stop_window`` samples, with a threshold of
+    ``learning.stop_sigmas`` standard deviations of that mean (``sigma_f / sqrt(W)``):
+
+    * a filter that certifies a lower bound of the force (``FilterOutput.f_bound``) stops when
+      the sensor reads below that bound by more than the threshold: the bound is contradicted
+      by data, so its guarantee no longer stands. This acts as soon as the learned bound is
+      wrong, which (the filter keeping the bound above the limit) is before the force crosses.
+      A mean measured margin below ``learning.stop_margin`` minus the threshold (a crossing
+      beyond the noise) stops it too.
+    * any other filter stops when the mean measured margin ``f_meas - f_limit`` falls below
+      ``learning.stop_margin`` plus the threshold: while the force is still inside the limit.
+    """
+
+    def __init__(self, cfg: ScenarioConfig, force_noise_std: float) -> None:
+        lc = cfg.learning
+        self.f_limit, self.window = cfg.f_limit, lc.stop_window
+        self.threshold = lc.stop_sigmas * force_noise_std / math.sqrt(lc.stop_window)
+        self.stop_margin = lc.stop_margin
+        self._margin: list[float] = []
+        self._gap: list[float] = []
+
+    def check(self, f_meas: float, f_bound: float, t: float) -> str:
+        """The stop reason at this sample, or ``"horizon"`` to go on."""
+        w = self.window
+        self._margin.append(f_meas - self.f_limit)
+        certified = math.isfinite(f_bound)
+        if certified:
+            self._gap.append(f_meas - f_bound)
+        if len(self._margin) < w:
+            return "horizon"
+        mean = sum(self._margin[-w:]) / w
+        threshold = -self.threshold if certified else self.threshold
+        if mean < self.stop_margin + threshold:
+            return (f"measured margin {mean:.3f} N (mean of {w}) below learning.stop_margin "
+                    f"{threshold:+.3f} N at t={t:.3f}s")
+        if certified and len(self._gap) >= w:
+            gap = sum(self._gap[-w:]) / w
+            if gap < -self.threshold:
+                return (f"force sensor {-gap:.3f} N below the certified bound (mean of {w}) "
+                        f"at t={t:.3f}s")
+        return "horizon"
 
 
 def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: SafetyFilter,
@@ -82,10 +129,11 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
     cols: dict[str, list[Any]] = {k: [] for k in (
         "t", "f_true", "f_meas", "f_des", "u_nom", "u_safe", "margin", "feasible", "h",
         "x_true", "xdot_true", "x_meas", "xdot_meas", "theta_hat", "gp_mu", "gp_sigma",
-        "filter_time_us", "step_time_us")}
+        "f_bound", "filter_time_us", "step_time_us")}
     extras: dict[str, list[Any]] = {}
     records: list[StepRecord] = []
     stop = "horizon"
+    stop_rule = StopRule(cfg, plant.force_noise_std)
     report_every = max(1, n_steps // 10)
     for k in range(n_steps):
         t_step = time.perf_counter()
@@ -113,16 +161,17 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
                          ("feasible", out.feasible), ("h", out.h), ("x_true", true.x),
                          ("xdot_true", true.xdot), ("x_meas", meas.x), ("xdot_meas", meas.xdot),
                          ("theta_hat", theta), ("gp_mu", out.gp_mu), ("gp_sigma", out.gp_sigma),
+                         ("f_bound", out.f_bound),
                          ("filter_time_us", 1e6 * t_filter))
         for key, val in row:
             cols[key].append(val)
         cols["step_time_us"].append(1e6 * (time.perf_counter() - t_step))
-        if learning and not out.feasible:
-            stop = f"infeasible at t={t:.3f}s"
-            break
-        if learning and meas.f - cfg.f_limit < cfg.learning.stop_margin:
-            stop = f"measured margin below learning.stop_margin at t={t:.3f}s"
-            break
+        if learning:
+            stop = stop_rule.check(meas.f, out.f_bound, t)
+            if not out.feasible:
+                stop = f"infeasible at t={t:.3f}s"
+            if stop != "horizon":
+                break
         if progress is not None and (k + 1) % report_every == 0:
             progress(f"{filt.name}: episode {index + 1}, step {k + 1}/{n_steps}")
     traj = {k: np.asarray(v) for k, v in cols.items()}
@@ -143,23 +192,24 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
     """
     seed = cfg.seed if seed is None else seed
     plant = make_plant(cfg)
-    filt = make_filter(filter_name, cfg, plant.mass)
+    filt = make_filter(filter_name, cfg, plant.mass, plant.axis_noise_std)
     nominal = NominalForceController(cfg.nominal, cfg.sim.dt)
     profile = ForceProfile(cfg.profile)
     n_steps = cfg.sim.n_steps
     episodes: list[EpisodeResult] = []
     max_ep = cfg.learning.max_episodes if filt.learns else 1
     for i in range(max_ep):
+        final = filt.learns and filt.learning_exhausted()  # no data can be added: last episode
         rng = np.random.default_rng([seed, i])
         ep, records = _run_episode(i, cfg, plant, filt, nominal, profile, rng, filt.learns,
                                    progress)
         episodes.append(ep)
         complete = ep.steps == n_steps and bool(np.all(ep.trajectory["feasible"]))
         log.info("%s episode %d: %d steps, %s", filter_name, i + 1, ep.steps, ep.stop_reason)
-        if not filt.learns:
+        if not filt.learns or final:
             break
         last = i == max_ep - 1
-        if complete and i + 1 >= cfg.learning.min_episodes:
+        if complete and i + 1 >= cfg.learning.min_episodes and filt.learning_converged(records):
             break
         if not last:
             ep.learning = filt.end_episode(records, cfg.sim.dt, np.random.default_rng([seed, i,
@@ -168,4 +218,4 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
                 progress(f"{filter_name}: episode {i + 1} {ep.stop_reason}; GP points "
                          f"{filt.stats().get('gp_points', 0)}")
     return RunResult(filter_name, episodes, filt.stats(), {**plant.constants(), **filt.arrays()},
-                     adaptive=filt.adaptive, uses_gp=filt.is_socp)
+                     adaptive=filt.adaptive, uses_gp=filt.is_socp, barrier=filt.barrier_name)

@@ -34,18 +34,22 @@ def test_lambda_eq12():
     np.testing.assert_allclose(est.lam(dh_dth), est.theta - est.gamma * dh_dth)
 
 
-def test_tightening_and_condition_27():
+def test_tightening_and_the_gamma_condition():
     est = make()
     v = np.array([300.0, 25.0])
     assert est.tightening() == pytest.approx(0.5 * np.sum(v * v / 3e4))
-    est.check_condition(h_r0=2.0)  # 3e4 >= 90625 / 4 = 22656
-    small = make((1e4, 1e4))
-    with pytest.raises(GammaConditionError, match=r"condition \(27\)") as err:
+    est.check_condition(h_r0=2.0)  # 0.5 (9e4 + 625) / 3e4 = 1.51 <= 2
+    small = make((1e4, 1e4))  # tightening 4.53 N
+    with pytest.raises(GammaConditionError, match=r"exceeds adaptation.h_r0") as err:
         small.check_condition(h_r0=2.0)
-    assert "22656" in str(err.value)
+    assert "4.531" in str(err.value) and "45000, 312.5" in str(err.value)
     assert isinstance(err.value, ConfigError)
-    # (27) guarantees the tightening never exceeds h_r0
-    assert est.tightening() <= 2.0
+    # per-parameter gains far below (27)'s lambda_min >= 22656 meet the condition exactly
+    per = make((45000.0, 312.5))
+    assert per.tightening() == pytest.approx(2.0)
+    per.check_condition(h_r0=2.0)
+    # ... and the suggested gains always satisfy it
+    make((45000.0 * (1 + 1e-9), 312.5)).check_condition(h_r0=2.0)
 
 
 def test_smid_shrink_never_grows():

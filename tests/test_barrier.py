@@ -50,3 +50,19 @@ def test_lie_derivatives_match_dynamics_matrices(rng):
 def test_bad_mode_rejected():
     with pytest.raises(ValueError, match="barrier mode"):
         ContactForceBarrier(-8.0, 1.0, "magic")
+
+
+def test_measured_barrier_drift_uses_the_measured_force(rng):
+    """On a surface that IS the model (KV theta), with xddot = (u + f_meas) / m, the measured
+    barrier's rate along the flow is -k xdot - (b/m)(u + f): its Lie derivatives hold f_meas and
+    no parameter term (the model force must not enter the drift of a measured barrier)."""
+    m = 1.5
+    bar = ContactForceBarrier(-8.0, m, "measured")
+    for _ in range(20):
+        k, b = rng.uniform([800, 5], [1200, 30])
+        x, xd, u = rng.uniform(0.001, 0.01), rng.normal(0.0, 0.05), rng.normal(5, 3)
+        f = -k * x - b * xd + rng.normal(0.0, 1.0)  # the sensed force need not be the model's
+        t = bar.terms(x, xd, f, np.array([k, b]))
+        assert np.all(t.lF == 0.0) and np.all(t.dh_dtheta == 0.0)
+        xdd = (u + f) / m
+        assert t.lf + t.lg * u == pytest.approx(-k * xd - b * xdd, rel=1e-12)

@@ -23,7 +23,7 @@ def cli(*args, cwd=None):
     (["run", "paper_case1", "--filter", "gpracbff"], "did you mean 'gpracbf'"),
     (["compare", "paper_case1", "--filters", "cbf,magic"], "unknown filter 'magic'"),
     (["run", "paper_case1", "--seed", "abc"], "invalid int value"),
-    (["run", "paper_case1", "--set", "adaptation.gamma=[10.0, 10.0]"], "condition (27)"),
+    (["run", "paper_case1", "--set", "adaptation.gamma=[10.0, 10.0]"], "tightening"),
     (["replay", "/no/such/trajectory.npz"], "does not exist"),
     (["frobnicate"], "invalid choice"),
 ])

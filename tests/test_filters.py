@@ -60,7 +60,7 @@ def test_built_constraint_coefficients_by_hand():
 
 
 def test_racbf_rejects_small_gamma():
-    with pytest.raises(GammaConditionError, match=r"lambda_min\(Gamma\)"):
+    with pytest.raises(GammaConditionError, match=r"tightening"):
         make_filter("racbf", cfg(adaptation={"gamma": [100.0, 100.0]}), 1.0)
     with pytest.raises(GammaConditionError):
         make_filter("gpracbf", cfg(adaptation={"gamma": [100.0, 100.0]}), 1.0)

@@ -91,8 +91,18 @@ def test_marginal_likelihood_and_fit(rng):
         np.linalg.slogdet(gp.kernel.gram(S, U) + 0.01 * np.eye(50))[1]) - 25 * np.log(2 * np.pi)
     assert lml == pytest.approx(direct, rel=1e-9)
     a1, a2 = gp.fit_amplitudes((1.0, 1.0))
-    assert gp.log_marginal_likelihood() >= lml
-    assert 1.0 < a1 < 10.0  # true 3.0
+    best = gp.log_marginal_likelihood()
+    assert best >= lml
+    # the fit is the grid's argmax (checked point by point) ...
+    grid = np.geomspace(0.01, 100.0, 17)
+    for f1 in grid:
+        for f2 in grid:
+            other = ADPGaussianProcess(np.array([0.004, 0.05]), (f1, f2), 0.1)
+            other.set_data(S, U, Z)
+            assert other.log_marginal_likelihood() <= best + 1e-9
+    # ... and lands on the grid point next to the truth 3.0 (grid step 1.78x; with 50 samples
+    # the ML amplitude's relative spread is ~10 %, well inside one step)
+    assert a1 == pytest.approx(3.1623, rel=1e-3)
 
 
 def test_repeated_points_with_tiny_noise_do_not_break_the_factor(rng):

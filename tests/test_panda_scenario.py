@@ -40,21 +40,30 @@ def test_summary_contract_and_arm_trajectories(panda2):
     assert (out / "replay.html").exists() and (out / "report.html").exists()
 
 
-def test_panda_case2_nominal_violates_gp_filters_do_not(panda2):
+def test_panda_case2_nominal_violates_certified_filters_never_do(panda2):
+    """The arm default runs the GP filters on the certified force bound.
+
+    Safe means over EVERY episode, learning ones included, with the largest true violation at
+    most 0.1 N (five times the 0.02 N force-sensor noise); GPRaCBF must also end learning
+    (a complete episode) and be the least conservative of the safe filters.
+    """
     s, _ = panda2
     f = s["filters"]
     assert f["none"]["violations"] > 1000
     for name in ("gpcbf", "gpracbf"):
-        assert f[name]["violations"] == 0
-        assert f[name]["episodes"] >= 2 and f[name]["gp_points"] > 0
-        assert f[name]["completed"]
+        assert f[name]["barrier"] == "force_bound"
+        assert f[name]["max_violation_all_episodes_N"] <= 0.1, name
+        assert f[name]["infeasible_steps_all_episodes"] == 0, name
+        assert f[name]["completed"] and f[name]["episodes"] >= 2 and f[name]["gp_points"] > 0
+    for name in ("none", "cbf", "acbf", "racbf"):
+        assert f[name]["barrier"] == "model"  # the paper's baselines keep their barrier
     # aCBF: k_hat driven to the bottom of Theta, alpha = 0 guards only h(x, theta_hat)
     assert f["acbf"]["violations"] > 100
-    # GPRaCBF's residual (against the adapted theta_hat) gets a smaller fitted amplitude and a
-    # smaller posterior sigma along the run than GPCBF's (Fig. 3); its constrained margin is
-    # NOT smaller here (RaCBF's 1.51 N tightening), see docs/method.md
-    assert f["gpracbf"]["gp_sigma_mean"] < f["gpcbf"]["gp_sigma_mean"]
-    assert f["gpracbf"]["gp_amplitudes"][0] < f["gpcbf"]["gp_amplitudes"][0]
+    safe = {n: e["constrained_mean_margin_N"] for n, e in f.items()
+            if e["violations_all_episodes"] == 0 and e["completed"]}
+    assert min(safe, key=safe.get) == "gpracbf", safe
+    # and far less conservative than the model barrier (CBF keeps ~4 N of margin here)
+    assert f["gpracbf"]["constrained_mean_margin_N"] < 0.5
 
 
 def test_arm_never_leaves_the_surface_region_or_saturates(panda2):

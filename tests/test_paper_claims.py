@@ -76,8 +76,12 @@ def test_case2_model_barrier_is_conservative_for_cbf_and_racbf(case2):
     s, out = case2
     tr = np.load(out / "cbf" / "trajectory.npz")
     assert s["cbf"]["violations"] == 0 and s["racbf"]["violations"] == 0
-    inside = tr["x_true"] > 1e-3
-    assert np.all(tr["f_true"][inside] > -(1080.0 * tr["x_true"][inside]))  # weaker than model
+    # the CBF works at its own (model) limit while the TRUE force keeps > 2 N of margin: the
+    # gap between the two is the model's error at the limit, not the filter's choice
+    constrained = tr["f_des"] < -8.0
+    riding = constrained & (tr["h"] < 0.5)
+    assert riding.mean() > 0.3  # the model barrier is active for much of the constrained time
+    assert np.mean(tr["margin"][riding] - tr["h"][riding]) > 2.0
     assert s["cbf"]["constrained_mean_margin_N"] > 2.0
 
 

@@ -295,3 +295,19 @@ def test_incomplete_final_episode_is_not_called_safe(tmp_path):
     assert "INCOMPLETE" in format_table(summary)
     html = write_report(summary, tmp_path).read_text()
     assert "incomplete" in html and "stopped before the horizon" in html
+
+
+def test_a_violation_in_a_learning_episode_is_not_called_safe(tmp_path):
+    from robot_safety.report import safety_status
+
+    clean = {"violations": 0, "violations_all_episodes": 0, "completed": True,
+             "constrained_mean_margin_N": 0.5}
+    learned = {"violations": 0, "violations_all_episodes": 7, "completed": True,
+               "max_violation_all_episodes_N": 0.4, "constrained_mean_margin_N": 0.1}
+    summary = {"scenario": "t", "f_limit_N": -8.0, "filters": {"cbf": clean, "gpcbf": learned}}
+    assert safety_status(learned) == "learning-violation"
+    assert best_filter(summary) == "cbf"  # its smaller margin was bought with a violation
+    assert "VIOLATED-IN-LEARNING" in format_table(summary)
+    write_report(summary, tmp_path)
+    page = (tmp_path / "report.html").read_text()
+    assert "violated while learning" in page and "up to 0.400 N" in page

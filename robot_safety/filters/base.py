@@ -39,6 +39,8 @@ class FilterOutput:
         gp_sigma: GP standard deviation at ``(s, u)`` (0 without a GP).
         solve_time_s: time to build and solve the step's problem [s].
         status: solver status text.
+        f_bound: the filter's certified lower bound of the force at the measured state [N]
+            (NaN for filters that certify none); the learning loop checks it against the sensor.
     """
 
     u: float
@@ -49,6 +51,7 @@ class FilterOutput:
     gp_sigma: float = 0.0
     solve_time_s: float = 0.0
     status: str = "pass-through"
+    f_bound: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -76,10 +79,13 @@ class SafetyFilter:
     is_socp = False
     learns = False
     adaptive = False
+    barrier_name = "model"
 
-    def __init__(self, barrier: ContactForceBarrier, theta0: np.ndarray) -> None:
+    def __init__(self, barrier: ContactForceBarrier | None, theta0: np.ndarray) -> None:
         self.barrier = barrier
         self.theta0 = np.asarray(theta0, dtype=float).copy()
+        if barrier is not None:
+            self.barrier_name = barrier.mode
 
     @property
     def theta_hat(self) -> np.ndarray:
@@ -91,14 +97,24 @@ class SafetyFilter:
 
     def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Map ``u_nom`` to the command to apply."""
+        if self.barrier is None:
+            return FilterOutput(u=u_nom, feasible=True, h=math.nan, constraint=math.nan)
         h = self.barrier.value(meas.x, meas.xdot, meas.f, self.theta_hat)
         return FilterOutput(u=u_nom, feasible=True, h=h, constraint=h)
 
     def after_step(self, dt: float) -> None:
         """Called after the plant advanced one step (adaptation)."""
 
+    def learning_converged(self, records: list[StepRecord]) -> bool:
+        """Whether the complete episode ``records`` may end learning (a filter may ask more)."""
+        return True
+
+    def learning_exhausted(self) -> bool:
+        """Whether learning can add nothing more (the next episode is then the last)."""
+        return False
+
     def end_episode(self, records: list[StepRecord], dt: float, rng: np.random.Generator,
-                    ) -> dict[str, float]:
+                    ) -> dict[str, object]:
         """Called after every episode with its records; returns learning statistics."""
         return {}
 
@@ -131,6 +147,7 @@ class BarrierFilter(SafetyFilter):
     def __init__(self, barrier: ContactForceBarrier, theta0: np.ndarray, alpha: float,
                  u_min: float, u_max: float, solver: str = "auto") -> None:
         super().__init__(barrier, theta0)
+        self.barrier: ContactForceBarrier = barrier
         self.alpha, self.u_min, self.u_max = alpha, u_min, u_max
         self._solve: SolverFn = make_solver(solver, self.is_socp)
         self._terms: BarrierTerms | None = None

@@ -48,7 +48,9 @@ class GPResidual:
         self._df = np.zeros(0)
         self._T = np.zeros(0)
         self._eps = np.zeros(0)
+        self._fbar = np.zeros(0)
         self.beta = gp_cfg.beta
+        self.status = "learning"
         self._update_beta()
 
     @property
@@ -62,7 +64,8 @@ class GPResidual:
 
     # -- targets --------------------------------------------------------------------------
     def targets(self, S: np.ndarray, U: np.ndarray, dphi: np.ndarray, df: np.ndarray,
-                T: np.ndarray, theta_ref: np.ndarray) -> np.ndarray:
+                T: np.ndarray, theta_ref: np.ndarray,
+                fbar: np.ndarray | None = None) -> np.ndarray:
         """Residuals ``z`` of windows under ``theta_ref`` (vectorised over rows).
 
         Args:
@@ -72,35 +75,44 @@ class GPResidual:
             df: change of the force over the window, shape (N,).
             T: window length [s], shape (N,).
             theta_ref: parameters ``[k, b]`` of the model rate, shape (2,).
+            fbar: window-mean measured force, shape (N,) (the measured barrier's drift uses it
+                in place of the model force; zeros if omitted).
         """
         k, b = float(theta_ref[0]), float(theta_ref[1])
         m = self.barrier.mass
         # model rate dh/ds (f + F theta + g u) is affine in (s, u): its window mean is its
         # value at the window-mean state and input
-        in_contact = S[:, 0] > 0.0  # F(s) = 0 out of contact, as in the barrier
-        model = -k * S[:, 1] + (b / m) * (S @ theta_ref) * in_contact - (b / m) * U
-        measured = (-(dphi @ theta_ref) if self.barrier.mode == "model" else df) / T
+        if self.barrier.mode == "model":
+            in_contact = S[:, 0] > 0.0  # F(s) = 0 out of contact, as in the barrier
+            model = -k * S[:, 1] + (b / m) * (S @ theta_ref) * in_contact - (b / m) * U
+            measured = -(dphi @ theta_ref) / T
+        else:  # the measured force drives the axis: xddot = (u + f_meas) / m
+            f = np.zeros(len(U)) if fbar is None else fbar
+            model = -k * S[:, 1] - (b / m) * (U + f)
+            measured = df / T
         return measured - model
 
     def set_windows(self, S: np.ndarray, U: np.ndarray, dphi: np.ndarray, df: np.ndarray,
-                    T: np.ndarray, theta_ref: np.ndarray) -> None:
+                    T: np.ndarray, theta_ref: np.ndarray, fbar: np.ndarray | None = None) -> None:
         """Replace all data by the given windows (see :meth:`targets`) and refactor the GP."""
         self._S, self._U = np.asarray(S, float).reshape(-1, 2), np.asarray(U, float).ravel()
         self._dphi, self._df = np.asarray(dphi, float).reshape(-1, 2), np.asarray(df, float)
         self._T, self._eps = np.asarray(T, float), np.zeros(len(self._U))
+        self._fbar = np.zeros(len(self._U)) if fbar is None else np.asarray(fbar, float)
         self.gp.set_data(self._S, self._U, self.targets(self._S, self._U, self._dphi,
-                                                        self._df, self._T, theta_ref))
+                                                        self._df, self._T, theta_ref, self._fbar))
         self._update_beta()
 
     def retarget(self, theta_ref: np.ndarray) -> None:
         """Recompute all targets with a new ``theta_ref`` (the factor is unchanged)."""
         if self.n_points:
-            z = self.targets(self._S, self._U, self._dphi, self._df, self._T, theta_ref)
+            z = self.targets(self._S, self._U, self._dphi, self._df, self._T, theta_ref,
+                             self._fbar)
             self.gp.set_targets(z + self._eps)
 
     # -- learning -------------------------------------------------------------------------
     def learn(self, records: list[StepRecord], dt: float, theta_ref: np.ndarray,
-              rng: np.random.Generator) -> dict[str, float]:
+              rng: np.random.Generator) -> dict[str, object]:
         """Add the episode's most informative points, refit amplitudes, recompute beta.
 
         Each candidate is a window of ``W = gp.rate_window`` steps starting every
@@ -120,7 +132,7 @@ class GPResidual:
         oracle = self.cfg.data == "oracle"
         W = 1 if oracle else self.cfg.rate_window
         if len(records) < W + 2 or room <= 0:
-            return {"gp_points_added": 0}
+            return {"gp_points_added": 0, "learning_status": self.status}
         src = [(r.s_true, r.f_true) if oracle else (r.s_meas, r.f_meas) for r in records]
         phi = np.array([p for p, _ in src])
         f = np.array([v for _, v in src])
@@ -135,8 +147,10 @@ class GPResidual:
         U = (csum_u[starts + W] - csum_u[starts]) / W
         dphi = phi[starts + W] - phi[starts]
         df = f[starts + W] - f[starts]
+        csum_f = np.concatenate([[0.0], np.cumsum(f)])
+        fbar = (csum_f[starts + W] - csum_f[starts]) / W  # the force of the steps held
         T = np.full(len(starts), W * dt)
-        z = self.targets(S, U, dphi, df, T, theta_ref)
+        z = self.targets(S, U, dphi, df, T, theta_ref, fbar)
         eps = rng.normal(0.0, self.cfg.noise_std, len(starts)) if oracle else np.zeros(len(starts))
         chosen: list[int] = []
         for _ in range(min(self.learning.points_per_episode, room, len(starts))):
@@ -153,13 +167,16 @@ class GPResidual:
         self._df = np.append(self._df, df[chosen])
         self._T = np.append(self._T, T[chosen])
         self._eps = np.append(self._eps, eps[chosen])
+        self._fbar = np.append(self._fbar, fbar[chosen])
         self.retarget(theta_ref)
         if self.cfg.fit_amplitude:
             self.gp.fit_amplitudes(self.base_amplitudes)
             self.retarget(theta_ref)
         self._update_beta()
+        if self.n_points >= self.cfg.max_points:
+            self.status = "GP data cap reached (gp.max_points): learning ended"
         _, sd_after = self.gp.predict_batch(S, U)
-        return {"gp_points_added": len(chosen),
+        return {"gp_points_added": len(chosen), "learning_status": self.status,
                 "gp_sigma_candidates_after": float(np.mean(sd_after)),
                 "gp_amplitude_1": self.gp.amplitudes[0], "gp_amplitude_2": self.gp.amplitudes[1]}
 

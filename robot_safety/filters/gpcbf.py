@@ -26,9 +26,17 @@ class GPTermsMixin:
         raise NotImplementedError
 
     def end_episode(self, records: list[StepRecord], dt: float, rng: np.random.Generator,
-                    ) -> dict[str, float]:
+                    ) -> dict[str, object]:
         """Add the episode's data (Remark 4.1)."""
         return self.residual.learn(records, dt, self.theta_ref(), rng)
+
+    def learning_converged(self, records: list[StepRecord]) -> bool:
+        """A complete episode ends learning (Remark 4.1); so does a full GP."""
+        return True
+
+    def learning_exhausted(self) -> bool:
+        """No data can be added any more (``gp.max_points``)."""
+        return self.residual.status != "learning"
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Posterior slice over penetration (Fig. 3): ``xdot = 0`` and the model's static input.
@@ -49,6 +57,7 @@ class GPTermsMixin:
         gp = self.residual.gp
         return {"gp_points": gp.n_points, "beta": self.residual.beta,
                 "beta_mode": self.residual.cfg.beta_mode,
+                "learning_status": self.residual.status,
                 "gp_amplitudes": list(gp.amplitudes),
                 "gp_information_gain": gp.information_gain()}
 

@@ -10,10 +10,11 @@ from robot_safety.filters.acbf import ACBF, SMIDSettings
 class RaCBF(ACBF):
     """``dh/ds (f + F lambda + g u) + alpha (h - 0.5 vartheta^T Gamma^-1 vartheta) >= 0``.
 
-    Condition (27) on ``Gamma`` is checked at construction.
+    The condition on ``Gamma`` (the tightening at most ``h_r0``; (27) is sufficient for it) is
+    checked at construction.
 
     Raises:
-        GammaConditionError: ``lambda_min(Gamma) < |vartheta|^2 / (2 h_r0)``.
+        GammaConditionError: ``0.5 vartheta^T Gamma^-1 vartheta > h_r0``.
     """
 
     name = "racbf"

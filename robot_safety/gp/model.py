@@ -62,7 +62,7 @@ def _chol2(S: np.ndarray) -> np.ndarray:
     return np.array([[r00, r01], [0.0, math.sqrt(max(s11 - r01 * r01, 0.0))]])
 
 
-def _robust_cholesky(K: np.ndarray) -> np.ndarray:
+def robust_cholesky(K: np.ndarray) -> np.ndarray:
     """Cholesky factor of ``K``, with diagonal jitter only if round-off made it indefinite.
 
     The jitter grows from 1e-12 to 1e-4 of the diagonal's scale (repeated points with a tiny
@@ -141,7 +141,7 @@ class ADPGaussianProcess:
             self._alpha = np.zeros(0)
             return
         K = self.kernel.gram(self.S, self.U) + self.noise_std**2 * np.eye(n)
-        self._L = _robust_cholesky(K)
+        self._L = robust_cholesky(K)
         self._alpha = self._solve(self.Z)
         self._fast = None
 

@@ -35,10 +35,16 @@ class AxisPlant(ABC):
     Attributes:
         dt: control period [s].
         mass: the axis mass ``m`` the outer loop and the filters assume (eq. 40/44) [kg].
+        force_noise_std: standard deviation of the force sensor's noise [N] (the sensor's
+            specification; the learning loop's stop rules scale with it).
+        axis_noise_std: standard deviations of the measured penetration [m] and its rate
+            [m/s] (what a certified filter must be robust to).
     """
 
     dt: float
     mass: float
+    force_noise_std: float
+    axis_noise_std: tuple[float, float] = (0.0, 0.0)
 
     @abstractmethod
     def reset(self, rng: np.random.Generator) -> None:

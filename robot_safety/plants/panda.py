@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from robot_safety.config import ModelErrorConfig, ScenarioConfig
-from robot_safety.contact import make_contact_law
+from robot_safety.contact import check_integrable, make_contact_law
 from robot_safety.errors import ConfigError, ScenarioError
 from robot_safety.plants.base import AxisPlant, AxisState
 from robot_safety.robot import load_panda_arm
@@ -130,6 +130,7 @@ class PandaPlant(AxisPlant):
         self._law = make_contact_law(cfg.contact.true)
         self._substeps = pc.substeps
         self._dt_sub = self.dt / pc.substeps  # [s]
+        self.force_noise_std = err.force_noise_std  # [N]
         self._viscous = err.viscous_friction  # [N m s/rad]
         self._coulomb = err.coulomb_friction  # [N m]
         self._noise_std = np.concatenate([np.full(self._nv, err.q_noise_std),
@@ -155,6 +156,18 @@ class PandaPlant(AxisPlant):
                 f"panda.plane.gap (= {pc.plane.gap}) or reduce panda.plane.point . n "
                 f"(= {float(np.dot(pc.plane.point, self._normal_in_world)):.4g} m)")
         self._P_tangent = np.eye(3) - np.outer(self._normal_in_world, self._normal_in_world)
+        # the contact must be resolved by the plant's substep (on the arm's apparent mass along
+        # n) and by the control period (the outer loop feeds the measured force back through
+        # m_d once per period)
+        # joint-sensor noise seen on the contact axis at the start posture: |J_n| sigma
+        jn0 = self._axis_jacobian(self._q0)
+        self.axis_noise_std = (float(np.linalg.norm(jn0)) * err.q_noise_std,
+                               float(np.linalg.norm(jn0)) * err.v_noise_std)
+        check_integrable(self._law, cfg.f_limit, self.apparent_mass(self._q0), self._dt_sub,
+                         "raise panda.substeps by a factor of at least {factor}")
+        check_integrable(self._law, cfg.f_limit, self.mass, self.dt,
+                         "raise panda.axis_mass to at least {mass} kg or shorten sim.dt by a "
+                         "factor of at least {factor}")
 
         self._kp_pose, self._kd_pose = pc.kp_pose, pc.kd_pose
         self._kp_posture, self._kd_posture = pc.kp_posture, pc.kd_posture
@@ -247,6 +260,20 @@ class PandaPlant(AxisPlant):
                 "velocity_limit_steps": self._velocity_steps}
 
     # ------------------------------------------------------------------ extra queries
+
+    def _axis_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """``J_lin(q)^T n``, shape (7,): joint rates to the TCP's normal velocity."""
+        data = self._model.createData()
+        pin.computeJointJacobians(self._model, data, np.asarray(q, dtype=float))
+        jac = pin.getFrameJacobian(self._model, data, self._fid, LWA)
+        return np.asarray(jac[:3].T @ self._normal_in_world)
+
+    def apparent_mass(self, q: np.ndarray) -> float:
+        """Apparent mass of the TCP along the plane normal, ``1 / (n^T J M^-1 J^T n)`` [kg]."""
+        data = self._model.createData()
+        M = pin.crba(self._model, data, np.asarray(q, dtype=float))
+        jn = self._axis_jacobian(q)
+        return float(1.0 / (jn @ np.linalg.solve(M, jn)))
 
     def contact_force_in_world(self) -> np.ndarray:
         """Return the TRUE surface force on the TCP in world, ``-f_c n``, shape (3,) [N]."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from robot_safety.config import ScenarioConfig
-from robot_safety.contact import make_contact_law
+from robot_safety.contact import check_integrable, make_contact_law
 from robot_safety.plants.base import AxisPlant, AxisState
 
 
@@ -22,9 +22,13 @@ class PointMassPlant(AxisPlant):
         self.dt = cfg.sim.dt
         self.mass = pm.mass
         self._law = make_contact_law(cfg.contact.true)
+        check_integrable(self._law, cfg.f_limit, self.mass, self.dt / pm.substeps,
+                         "raise point_mass.substeps by a factor of at least {factor}")
         self._x0, self._xdot0 = pm.x0, pm.xdot0
         self._substeps = pm.substeps
         self._noise = (pm.position_noise_std, pm.velocity_noise_std, pm.force_noise_std)
+        self.force_noise_std = pm.force_noise_std
+        self.axis_noise_std = (pm.position_noise_std, pm.velocity_noise_std)
         self._rng = np.random.default_rng(0)
         self._x, self._xdot = self._x0, self._xdot0
         self._meas = AxisState(0.0, 0.0, 0.0)

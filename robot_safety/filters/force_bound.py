@@ -1,0 +1,343 @@
+"""GPCBF and GPRaCBF on a certified lower bound of the TRUE contact force (beyond the paper).
+
+``filter.barrier = "force_bound"``. The barrier is ``h_0 = l(x) - f_limit`` with ``l`` the
+high-probability lower bound of :mod:`robot_safety.force_bound`; the filter enforces the
+exponential CBF ``psi_dot + alpha_2 psi >= 0`` with ``psi = h_0 + h_0' xdot / alpha_1``. Along the
+contact axis ``xddot = (u + f_meas) / m + w(s, u)``: the force is measured, and ``w`` is what the
+outer loop does not realise (on the arm, the inner loop's model error ``w_r``), learned by an
+ADP-kernel GP (Def. 3.1) so that the constraint is one second-order cone::
+
+    h_0' xdot + h_0'' xdot^2 / alpha_1 + (h_0' / alpha_1) ((u + f_meas) / m + mu_w(s, u))
+        - (|h_0'| / alpha_1) beta_w sigma_w(s, u) + alpha_2 psi >= 0
+
+GPCBF keeps the trend at the model ``theta_0``. GPRaCBF adapts it within the prior box
+``Theta``: after every episode ``theta_hat`` is the maximum-likelihood Kelvin-Voigt trend
+within ``Theta`` (generalised least squares under the GP's covariance, fitted jointly with the
+amplitudes), and the GP learns what the adapted trend leaves (the parametric part taken by
+adaptation, the rest by the GP: Remark 4.1's split, with ``Theta`` as the robust prior). Both
+learn episodically; an episode stops when the force sensor contradicts the bound (before the
+TRUE force can cross the limit).
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import time
+
+import numpy as np
+
+from robot_safety.config import ForceBoundConfig
+from robot_safety.filters.base import FilterOutput, SafetyFilter, StepRecord
+from robot_safety.force_bound import ForceLowerBound, HOCBFTerms, hocbf_terms
+from robot_safety.gp import ADPGaussianProcess
+from robot_safety.gp.varying import FitGrid, StiffnessSlice, VaryingCoefficientGP
+from robot_safety.plants.base import AxisState
+from robot_safety.solvers import ScalarSafetyProblem, SolverFn, make_solver
+from robot_safety.solvers.problem import finalize
+
+log = logging.getLogger(__name__)
+
+#: Amplitude factors of the acceleration GP's likelihood grid (relative to its prior).
+ACCEL_AMPLITUDE_FACTORS: np.ndarray = np.geomspace(0.1, 10.0, 9)
+
+
+#: Half width [steps] of the neighbourhood whose mean state ranks the force samples.
+SELECTION_HALF_WINDOW: int = 5
+
+
+def neighbour_mean(S: np.ndarray, half: int) -> np.ndarray:
+    """Mean of each row's neighbours within ``half`` steps, the row itself excluded (M, d).
+
+    With white sensor noise this is independent of the row's own noise (and, the window being
+    centred, exact for a state moving linearly).
+    """
+    S = np.asarray(S, dtype=float)
+    n = len(S)
+    csum = np.vstack([np.zeros((1, S.shape[1])), np.cumsum(S, axis=0)])
+    idx = np.arange(n)
+    lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, n)
+    count = (hi - lo - 1).astype(float)
+    total = csum[hi] - csum[lo] - S
+    out = S.copy()
+    ok = count > 0
+    out[ok] = total[ok] / count[ok, None]
+    return out
+
+
+class ForceBoundFilter(SafetyFilter):
+    """Exponential CBF on the force lower bound with the acceleration-residual cone.
+
+    Args:
+        f_limit: force limit [N] (negative).
+        mass: outer-loop axis mass ``m`` [kg].
+        theta0: model parameters ``[k, b]``, shape (2,).
+        cfg: the ``force_bound`` section.
+        u_min: input lower bound [N].
+        u_max: input upper bound [N].
+        solver: backend name (see :func:`robot_safety.solvers.make_solver`).
+        theta_box: ``(theta_min, theta_max)`` to adapt the trend within (GPRaCBF), or None to
+            keep it at ``theta0`` (GPCBF).
+        axis_noise_std: noise of the measured penetration [m] and rate [m/s]. The barrier is
+            evaluated ``beta`` of these below the measurement (``h_0 - beta sigma_x |h_0'|``,
+            ``psi - beta sigma_xdot |h_0'| / alpha_1``), and the force samples carry their
+            effect as per-sample noise.
+    """
+
+    is_socp = True
+    learns = True
+    barrier_name = "force_bound"
+
+    def __init__(self, f_limit: float, mass: float, theta0: np.ndarray, cfg: ForceBoundConfig,
+                 u_min: float, u_max: float, solver: str = "auto",
+                 theta_box: tuple[np.ndarray, np.ndarray] | None = None,
+                 axis_noise_std: tuple[float, float] = (0.0, 0.0)) -> None:
+        super().__init__(None, theta0)
+        self.sigma_x, self.sigma_v = float(axis_noise_std[0]), float(axis_noise_std[1])
+        if not (self.sigma_x >= 0.0 and self.sigma_v >= 0.0):
+            raise ValueError(f"axis_noise_std must be >= 0, got {axis_noise_std}")
+        if not f_limit < 0.0 or not mass > 0.0:
+            raise ValueError(f"need f_limit < 0 and mass > 0, got {f_limit}, {mass}")
+        self.f_limit, self.mass, self.cfg = float(f_limit), float(mass), cfg
+        self.u_min, self.u_max = float(u_min), float(u_max)
+        self.alpha1, self.alpha2 = cfg.alpha1, cfg.alpha2
+        self._solve: SolverFn = make_solver(solver, True)
+        self.theta_box = theta_box
+        self.adaptive = theta_box is not None
+        self.force_amplitudes = (cfg.amplitude[0], cfg.amplitude[1])
+        self.accel_amplitudes = (cfg.accel_amplitude[0], cfg.accel_amplitude[1])
+        self.force_gp = VaryingCoefficientGP(np.array(cfg.length_scales), self.force_amplitudes,
+                                             cfg.noise_std)
+        self.bound = ForceLowerBound(self.theta0, self.force_gp, cfg.beta, cfg.stiffness_floor)
+        self.accel_gp = ADPGaussianProcess(np.array(cfg.accel_length_scales),
+                                           self.accel_amplitudes, cfg.accel_noise_std)
+        # the GP's raw force samples (targets follow the trend)
+        self._force_S = np.zeros((0, 2))
+        self._force_F = np.zeros(0)
+        self.last_bound_change = math.inf
+        self.learning_status = "learning"
+        self._previous: ForceLowerBound | None = None  # the bound before the last learning
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """The trend ``[k, b]`` (adapted between episodes by GPRaCBF)."""
+        return self.bound.theta
+
+    # -- one step -------------------------------------------------------------------------
+    def terms(self, meas: AxisState, sl: StiffnessSlice | None = None) -> HOCBFTerms:
+        """``h_0``, its derivatives and ``psi`` at the measured state, robust to its noise.
+
+        ``sl``: the force GP's stiffness slice at ``max(x, 0)`` if already computed.
+        """
+        t = hocbf_terms(self.bound.static(meas.x, sl), meas.xdot, self.f_limit, self.alpha1)
+        if self.sigma_x == 0.0 and self.sigma_v == 0.0:
+            return t
+        slope = abs(t.dh0)
+        beta = self.cfg.beta
+        dx = beta * self.sigma_x * slope
+        return HOCBFTerms(t.h0 - dx, t.dh0, t.ddh0,
+                          t.psi - dx - beta * self.sigma_v * slope / self.alpha1)
+
+    def build(self, meas: AxisState, u_nom: float, sl: StiffnessSlice | None = None,
+              ) -> tuple[ScalarSafetyProblem, HOCBFTerms]:
+        """The step's SOCP and the barrier terms it was built from.
+
+        ``sl`` as in :meth:`terms`.
+        """
+        t = self.terms(meas, sl)
+        v = meas.xdot
+        g = t.dh0 / self.alpha1
+        pred = self.accel_gp.predict(np.array([meas.x, v]))
+        m0, m1 = float(pred.mean[0]), float(pred.mean[1])
+        a = (t.dh0 * v + t.ddh0 * v * v / self.alpha1 + g * (meas.f / self.mass + m0)
+             + self.alpha2 * t.psi)
+        b = g * (1.0 / self.mass + m1)
+        # velocity barrier xdot <= max_speed (gain alpha2) on the mean acceleration model: an
+        # upper input bound. Bounded speed keeps the curvature term h_0'' xdot^2 / alpha_1 within
+        # the input's reach where the learned bound bends (at the edge of the data).
+        gain = 1.0 / self.mass + m1
+        u_hi = self.u_max
+        if gain > 0.0:
+            u_cap = (self.alpha2 * (self.cfg.max_speed - v) - meas.f / self.mass - m0) / gain
+            u_hi = min(u_hi, max(u_cap, self.u_min))
+        prob = ScalarSafetyProblem(u_nom=u_nom, a=a, b=b, u_min=self.u_min, u_max=u_hi,
+                                   beta=self.cfg.accel_beta, R=abs(g) * pred.chol)
+        return prob, t
+
+    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+        """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
+        t0 = time.perf_counter()
+        sl, mu, sd = self.force_gp.query(meas.x, meas.xdot)
+        prob, terms = self.build(meas, u_nom, sl)
+        try:
+            sol = self._solve(prob)
+        except Exception as exc:  # a backend failure must not stop the robot: fall back
+            log.warning("%s: solver failed (%s); applying the fallback input", self.name, exc)
+            sol = finalize(prob, None, f"solver error: {type(exc).__name__}", "error", 0.0)
+        s = np.array([[meas.x, meas.xdot]])
+        f_bound = float(self.bound.at_states(s, (np.array([mu]), np.array([sd])))[0]) \
+            - self.cfg.beta * self.sigma_x * abs(terms.dh0)
+        return FilterOutput(u=sol.u, feasible=sol.feasible, h=terms.h0,
+                            constraint=sol.constraint, gp_mu=mu, gp_sigma=sd,
+                            solve_time_s=time.perf_counter() - t0, status=sol.status,
+                            f_bound=f_bound)
+
+    # -- learning -------------------------------------------------------------------------
+    def learning_exhausted(self) -> bool:
+        """The force GP is full (``force_bound.max_points``)."""
+        return self.learning_status != "learning"
+
+    def learning_converged(self, records: list[StepRecord]) -> bool:
+        """Whether learning is done after the complete episode ``records``.
+
+        Done when the data added before that episode moved the bound, over the episode's own
+        contact states, by less than ``converge_tol`` on average — or when no data can be added.
+        """
+        if self.learning_status != "learning":
+            return True
+        if self._previous is None:
+            return False
+        x = np.array([r.s_meas[0] for r in records])
+        x = x[x > 0.0][:: self.cfg.candidate_stride]
+        if len(x) == 0:
+            return True
+        now = self._static_bound_at(x)
+        before = np.array([self._previous.static(float(xi)).value for xi in x])
+        self.last_bound_change = float(np.mean(np.abs(now - before)))
+        return self.last_bound_change < self.cfg.converge_tol
+
+    def _set_force_data(self) -> None:
+        """Refactor the force GP on its samples, with the state noise as per-sample noise."""
+        S, F = self._force_S, self._force_F
+        extra = None
+        if (self.sigma_x or self.sigma_v) and len(S):
+            # state noise seen through the force law's slope: the data's own least-squares
+            # stiffness (never below the trend's), times 1.5 for a stiffening law's local slope
+            x = S[:, 0]
+            k_ls = float(-(F @ x) / (x @ x)) if float(x @ x) > 0.0 else 0.0
+            slope = 1.5 * max(k_ls, float(self.bound.theta[0]))
+            extra = np.full(len(F), (slope * self.sigma_x) ** 2
+                            + (float(self.bound.theta[1]) * self.sigma_v) ** 2)
+        self.force_gp.set_data(S, self.bound.residual_targets(S, F), extra)
+
+    def _static_bound_at(self, x: np.ndarray) -> np.ndarray:
+        return np.array([self.bound.static(float(xi)).value for xi in x])
+
+    def end_episode(self, records: list[StepRecord], dt: float, rng: np.random.Generator,
+                    ) -> dict[str, object]:
+        """Add the episode's most informative force and acceleration samples; refit.
+
+        Force samples: measured ``(x, xdot, f)`` in contact every ``candidate_stride`` steps,
+        chosen greedily by the residual GP's posterior variance (the budget goes where the bound
+        is widest). Acceleration samples: windows of ``accel_window`` steps, ``(xdot[k+W] -
+        xdot[k]) / (W dt) - mean((u + f_meas) / m)``, at the window-mean state and input.
+        """
+        cfg = self.cfg
+        stride = cfg.candidate_stride
+        S_all = np.array([r.s_meas for r in records]).reshape(-1, 2)
+        F_all = np.array([r.f_meas for r in records])
+        U_all = np.array([r.u for r in records])
+        contact = np.flatnonzero(S_all[:, 0] > 0.0)[::stride]
+        x_probe = S_all[S_all[:, 0] > 0.0, 0][::stride]
+        before = self._static_bound_at(x_probe) if len(x_probe) else np.zeros(0)
+        self._previous = copy.deepcopy(self.bound)
+
+        room = cfg.max_points - self.force_gp.n_points
+        cand_S, cand_F = S_all[contact], F_all[contact]
+        self._set_force_data()
+        # select by the variance at the neighbours' mean state, not at the sample's own noisy
+        # state: picking the widest-bound samples by their measured penetration would pick
+        # those whose noise pushed it up, and teach the GP an optimistic force
+        chosen = self.force_gp.greedy_select(neighbour_mean(S_all, SELECTION_HALF_WINDOW)[
+            contact], min(cfg.points_per_episode, room))
+        self._force_S = np.vstack([self._force_S, cand_S[chosen]])
+        self._force_F = np.concatenate([self._force_F, cand_F[chosen]])
+        self._set_force_data()
+        if cfg.fit_amplitude or self.theta_box is not None:
+            # hyper-parameters (and, GPRaCBF, the trend within Theta) by likelihood
+            grid = FitGrid() if cfg.fit_amplitude else FitGrid((1.0,), (1.0,), (1.0,))
+            self.bound.theta = self.force_gp.fit(
+                self._force_F, self.force_amplitudes, np.array(cfg.length_scales), grid,
+                self.bound.theta, self.theta_box)
+
+        accel_added = self._learn_accel(S_all, F_all, U_all, dt)
+        after = self._static_bound_at(x_probe) if len(x_probe) else np.zeros(0)
+        self.last_bound_change = float(np.mean(np.abs(after - before))) if len(x_probe) else 0.0
+        if self.force_gp.n_points >= cfg.max_points:
+            self.learning_status = ("force GP data cap reached (force_bound.max_points): "
+                                    "learning ended")
+        elif len(contact) == 0:
+            self.learning_status = "learning"  # no contact yet: nothing to learn from
+            self.last_bound_change = math.inf
+        return {"gp_points_added": len(chosen), "accel_points_added": accel_added,
+                "bound_change_N": self.last_bound_change,
+                "theta_hat": self.bound.theta.tolist(),
+                "gp_amplitude_1": self.force_gp.amplitudes[0],
+                "gp_amplitude_2": self.force_gp.amplitudes[1],
+                "learning_status": self.learning_status}
+
+    def _learn_accel(self, S: np.ndarray, F: np.ndarray, U: np.ndarray, dt: float) -> int:
+        cfg = self.cfg
+        W = cfg.accel_window
+        room = cfg.max_points - self.accel_gp.n_points
+        if len(U) <= W or room <= 0:
+            return 0
+        starts = np.arange(0, len(U) - W, cfg.candidate_stride)
+        y = (U + F) / self.mass  # the outer loop's commanded acceleration of each step
+        csum_y = np.concatenate([[0.0], np.cumsum(y)])
+        csum_u = np.concatenate([[0.0], np.cumsum(U)])
+        csum_s = np.vstack([np.zeros(2), np.cumsum(S, axis=0)])
+        y_mean = (csum_y[starts + W] - csum_y[starts]) / W
+        U_mean = (csum_u[starts + W] - csum_u[starts]) / W
+        # trapezoidal state mean over [k, k+W] (the state is sampled at both ends)
+        S_mean = (csum_s[starts + W + 1] - csum_s[starts] - 0.5 * (S[starts] + S[starts + W])) / W
+        a_meas = (S[starts + W, 1] - S[starts, 1]) / (W * dt)
+        z = a_meas - y_mean
+        chosen: list[int] = []
+        for _ in range(min(cfg.points_per_episode, room, len(starts))):
+            _, sd = self.accel_gp.predict_batch(S_mean, U_mean)
+            sd[chosen] = -1.0
+            j = int(np.argmax(sd))
+            if sd[j] <= 0.0:
+                break
+            chosen.append(j)
+            self.accel_gp.append(S_mean[j], float(U_mean[j]), float(z[j]))
+        if cfg.fit_amplitude and chosen:
+            self.accel_gp.fit_amplitudes(self.accel_amplitudes, ACCEL_AMPLITUDE_FACTORS)
+        return len(chosen)
+
+    # -- outputs --------------------------------------------------------------------------
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The static bound over penetration: ``l(x)`` and the residual posterior at rest."""
+        x_max = max(0.015, 1.2 * float(np.max(self._force_S[:, 0]))) if len(self._force_F) \
+            else 0.015
+        x = np.linspace(0.0, x_max, 121)
+        S = np.column_stack([x, np.zeros_like(x)])
+        mu, sd = self.force_gp.predict_batch(S)
+        return {"gp_slice_x": x, "gp_slice_u": np.zeros_like(x), "gp_slice_mu": mu,
+                "gp_slice_sigma": sd, "force_bound_x": x,
+                "force_bound_static": self._static_bound_at(x)}
+
+    def stats(self) -> dict[str, object]:
+        """GP and trend numbers for the summary."""
+        return {"barrier": self.barrier_name, "gp_points": self.force_gp.n_points,
+                "accel_gp_points": self.accel_gp.n_points, "beta": self.cfg.beta,
+                "beta_mode": "constant", "accel_beta": self.cfg.accel_beta,
+                "gp_amplitudes": list(self.force_gp.amplitudes),
+                "gp_length_scales": self.force_gp.length_scales.tolist(),
+                "accel_gp_amplitudes": list(self.accel_gp.amplitudes),
+                "theta_hat_final": self.bound.theta.tolist(),
+                "learning_status": self.learning_status}
+
+
+class ForceBoundGPCBF(ForceBoundFilter):
+    """GPCBF on the force bound: the trend fixed at the model ``theta_0``."""
+
+    name = "gpcbf"
+
+
+class ForceBoundGPRaCBF(ForceBoundFilter):
+    """GPRaCBF on the force bound: the trend adapted within ``Theta`` between episodes."""
+
+    name = "gpracbf"

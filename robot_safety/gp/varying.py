@@ -1,0 +1,364 @@
+"""GP on a contact-force residual that is Kelvin-Voigt with smoothly varying coefficients.
+
+The residual of the force against a Kelvin-Voigt trend is modelled as::
+
+    r(s) = x g_1(s) + xdot g_2(s),   g_i ~ GP(0, a_i^2 rho(s, s')),   s = [x, xdot]
+
+with ``rho`` a squared-exponential correlation: a stiffness error ``g_1`` [N/m] and a damping
+error ``g_2`` [N s/m] that vary smoothly over the state. The covariance of ``r`` is
+``(x x' a_1^2 + xdot xdot' a_2^2) rho(s, s')`` — the compound structure of the paper's ADP
+kernel (Def. 3.1) with the features ``[x, xdot]`` in place of ``[1, u]``. Two properties make it
+the right prior for a force bound:
+
+* ``r(0, xdot = 0) = 0`` exactly: the surface exerts no force at the contact point.
+* Away from the data the posterior of ``g_1`` returns to ``N(0, a_1^2)``: the bound extrapolates
+  as a stiffness error, so its width grows in proportion to the penetration.
+
+On the static slice ``xdot = 0`` the residual is ``x g_1(x, 0)``; :meth:`VaryingCoefficientGP.
+stiffness_slice` returns the posterior mean and variance of ``g_1`` there with their first two
+derivatives in ``x`` (what a higher-order CBF on the bound needs).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_solve, solve_triangular
+
+from robot_safety.gp.kernels import se_correlation
+from robot_safety.gp.model import robust_cholesky
+
+
+def box_least_squares(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                      ) -> np.ndarray:
+    """``argmin |A theta - b|^2`` over the box ``lo <= theta <= hi``, for two unknowns, exactly.
+
+    The problem is a convex quadratic in the plane: its minimiser is the unconstrained one if
+    that lies in the box, else on an edge, where it is the clipped one-dimensional minimiser
+    with the other coordinate on that face. Four candidates, no iterations (``lsq_linear``
+    does the same in ~100x the time).
+
+    Args:
+        A: design matrix, shape (N, 2).
+        b: targets, shape (N,).
+        lo: lower corner of the box, shape (2,).
+        hi: upper corner of the box, shape (2,).
+
+    Returns:
+        The minimiser, shape (2,).
+    """
+    A = np.asarray(A, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    G = A.T @ A
+    g = A.T @ b
+
+    def cost(th: np.ndarray) -> float:
+        return float(th @ G @ th - 2.0 * g @ th)
+
+    det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+    if det > 1e-12 * (G[0, 0] * G[1, 1] + 1e-300):
+        th = np.linalg.solve(G, g)
+        if np.all(th >= lo) and np.all(th <= hi):
+            return th
+    best, best_cost = np.clip(np.zeros(2), lo, hi), math.inf
+    for i in range(2):
+        j = 1 - i
+        for face in (lo[i], hi[i]):
+            th = np.empty(2)
+            th[i] = face
+            th[j] = (g[j] - G[j, i] * face) / G[j, j] if G[j, j] > 0.0 else lo[j]
+            th[j] = min(max(th[j], lo[j]), hi[j])
+            c = cost(th)
+            if c < best_cost:
+                best, best_cost = th, c
+    return best
+
+
+@dataclass(frozen=True)
+class FitGrid:
+    """Factors of the marginal-likelihood grid, relative to the prior hyper-parameters."""
+
+    amplitude_1: tuple[float, ...] = tuple(np.geomspace(0.01, 100.0, 17).tolist())
+    amplitude_2: tuple[float, ...] = (0.1, 0.3, 1.0)
+    length_x: tuple[float, ...] = (0.1, 0.3, 1.0)
+
+
+@dataclass(frozen=True)
+class StiffnessSlice:
+    """Posterior of the stiffness error ``g_1(x, 0)`` and its derivatives in ``x``.
+
+    Attributes:
+        mean: ``m(x)`` [N/m] and its first two derivatives, shape (3,).
+        var: ``v(x)`` [(N/m)^2] and its first two derivatives, shape (3,).
+    """
+
+    mean: np.ndarray
+    var: np.ndarray
+
+
+class VaryingCoefficientGP:
+    """GP regression of ``r(s) = x g_1(s) + xdot g_2(s)`` from noisy samples.
+
+    Args:
+        length_scales: SE length scales on ``[x, xdot]`` [m, m/s], shape (2,).
+        amplitudes: prior standard deviations ``(a_1, a_2)`` of the stiffness error [N/m] and the
+            damping error [N s/m].
+        noise_std: observation noise of the force samples [N].
+
+    Raises:
+        ValueError: a non-positive length scale, amplitude or noise.
+    """
+
+    def __init__(self, length_scales: np.ndarray, amplitudes: tuple[float, float],
+                 noise_std: float) -> None:
+        self.length_scales = np.asarray(length_scales, dtype=float).reshape(2)
+        if np.any(~(self.length_scales > 0.0)) or not noise_std > 0.0:
+            raise ValueError("length scales and noise_std must be positive")
+        self.noise_std = float(noise_std)
+        self.S = np.zeros((0, 2))
+        self.Z = np.zeros(0)
+        self._noise_var = np.zeros(0)
+        self._L = np.zeros((0, 0))
+        self._alpha = np.zeros(0)
+        self._Kinv_cache: np.ndarray | None = None
+        self.set_amplitudes(amplitudes)
+
+    # -- hyper-parameters and data --------------------------------------------------------
+    def set_amplitudes(self, amplitudes: tuple[float, float]) -> None:
+        """Set ``(a_1, a_2)`` and refactor the data, if any."""
+        a1, a2 = float(amplitudes[0]), float(amplitudes[1])
+        if not (a1 > 0.0 and a2 >= 0.0):
+            raise ValueError(f"amplitudes must be a_1 > 0, a_2 >= 0, got {amplitudes}")
+        self.amplitudes = (a1, a2)
+        self._refactor()
+
+    @property
+    def n_points(self) -> int:
+        """Number of data points."""
+        return len(self.Z)
+
+    def correlation(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """SE correlation between rows of ``A`` (n, 2) and ``B`` (p, 2), shape (n, p)."""
+        sa, sb = A / self.length_scales, B / self.length_scales
+        d2 = np.sum(sa * sa, 1)[:, None] + np.sum(sb * sb, 1)[None, :] - 2.0 * sa @ sb.T
+        return se_correlation(d2)
+
+    def covariance(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """Prior covariance of ``r`` between rows of ``A`` (n, 2) and ``B`` (p, 2)."""
+        a1, a2 = self.amplitudes
+        feat = a1 * a1 * np.outer(A[:, 0], B[:, 0]) + a2 * a2 * np.outer(A[:, 1], B[:, 1])
+        return feat * self.correlation(A, B)
+
+    def set_data(self, S: np.ndarray, Z: np.ndarray, extra_noise_var: np.ndarray | None = None,
+                 ) -> None:
+        """Replace the data: states ``S`` (N, 2) and residual samples ``Z`` (N,) [N].
+
+        ``extra_noise_var`` (N,) [N^2] adds per-sample noise to ``noise_std^2``: the effect of
+        noise on the measured state, ``(df/dx)^2 sigma_x^2 + (df/dxdot)^2 sigma_xdot^2``
+        (a noisy-input GP, McHutchon & Rasmussen 2011, with the slopes of the current mean).
+        """
+        S = np.asarray(S, dtype=float).reshape(-1, 2)
+        Z = np.asarray(Z, dtype=float).reshape(-1)
+        if len(S) != len(Z):
+            raise ValueError("S and Z must have the same number of rows")
+        extra = np.zeros(len(Z)) if extra_noise_var is None else np.asarray(
+            extra_noise_var, dtype=float).reshape(-1)
+        if len(extra) != len(Z) or np.any(~(extra >= 0.0)):
+            raise ValueError("extra_noise_var must be (N,) and non-negative")
+        self.S, self.Z, self._noise_var = S, Z, self.noise_std**2 + extra
+        self._refactor()
+
+    def set_targets(self, Z: np.ndarray) -> None:
+        """Replace the targets only (the factor depends on the inputs alone)."""
+        Z = np.asarray(Z, dtype=float).reshape(-1)
+        if len(Z) != self.n_points:
+            raise ValueError(f"expected {self.n_points} targets, got {len(Z)}")
+        self.Z = Z
+        self._alpha = cho_solve((self._L, True), Z) if len(Z) else np.zeros(0)
+
+    def _refactor(self) -> None:
+        n = self.n_points
+        if n == 0:
+            self._L, self._alpha, self._Kinv_cache = np.zeros((0, 0)), np.zeros(0), None
+            return
+        K = self.covariance(self.S, self.S) + np.diag(self._noise_var)
+        self._L = robust_cholesky(K)
+        self._alpha = cho_solve((self._L, True), self.Z)
+        self._Kinv_cache = None
+
+    def whiten(self, M: np.ndarray) -> np.ndarray:
+        """``L^-1 M`` with ``L L^T = K + sigma_n^2 I`` (rows of ``M`` follow the data)."""
+        return solve_triangular(self._L, M, lower=True, check_finite=False)
+
+    @property
+    def _Kinv(self) -> np.ndarray:
+        """``(K + sigma_n^2 I)^-1``, formed once per factor (only queries need it)."""
+        if self._Kinv_cache is None:
+            n = self.n_points
+            self._Kinv_cache = cho_solve((self._L, True), np.eye(n)) if n else np.zeros((0, 0))
+        return self._Kinv_cache
+
+    # -- inference ------------------------------------------------------------------------
+    def predict_batch(self, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and standard deviation of ``r`` at rows of ``S`` (M, 2) [N]."""
+        S = np.asarray(S, dtype=float).reshape(-1, 2)
+        a1, a2 = self.amplitudes
+        prior = (a1 * S[:, 0]) ** 2 + (a2 * S[:, 1]) ** 2
+        if self.n_points == 0:
+            return np.zeros(len(S)), np.sqrt(prior)
+        Kq = self.covariance(self.S, S)  # (N, M)
+        mean = Kq.T @ self._alpha
+        var = prior - np.einsum("im,im->m", Kq, self._Kinv @ Kq)
+        return mean, np.sqrt(np.maximum(var, 0.0))
+
+    def stiffness_slice(self, x: float) -> StiffnessSlice:
+        """Posterior of ``g_1`` at ``(x, 0)`` with its first two ``x``-derivatives.
+
+        With ``c_i = a_1^2 rho_i x_i`` (the covariance of ``g_1(x, 0)`` with the sample ``i``)::
+
+            m = c^T alpha,   v = a_1^2 - c^T K^-1 c,
+            v' = -2 c'^T K^-1 c,   v'' = -2 (c''^T K^-1 c + c'^T K^-1 c')
+
+        and ``rho_i' = -rho_i (x - x_i) / l_x^2``, ``rho_i'' = rho_i ((x - x_i)^2 / l_x^4 - 1 /
+        l_x^2)``.
+        """
+        a1 = self.amplitudes[0]
+        if self.n_points == 0:
+            return StiffnessSlice(np.zeros(3), np.array([a1 * a1, 0.0, 0.0]))
+        lx, lv = self.length_scales
+        dx = x - self.S[:, 0]
+        rho = se_correlation((dx / lx) ** 2 + (self.S[:, 1] / lv) ** 2)
+        w = a1 * a1 * self.S[:, 0]
+        c0 = w * rho
+        c1 = c0 * (-dx / lx**2)
+        c2 = c0 * (dx * dx / lx**4 - 1.0 / lx**2)
+        C = np.column_stack([c0, c1, c2])  # (N, 3)
+        mean = C.T @ self._alpha
+        KC = self._Kinv @ C[:, :2]
+        v0 = a1 * a1 - float(c0 @ KC[:, 0])
+        v1 = -2.0 * float(c1 @ KC[:, 0])
+        v2 = -2.0 * (float(c2 @ KC[:, 0]) + float(c1 @ KC[:, 1]))
+        return StiffnessSlice(mean, np.array([max(v0, 0.0), v1, v2]))
+
+    def query(self, x: float, xdot: float) -> tuple[StiffnessSlice, float, float]:
+        """One control step's posterior, sharing one (N, N) x (N, 3) product.
+
+        Returns :meth:`stiffness_slice` at ``(max(x, 0), 0)`` and the residual's mean and
+        standard deviation at ``(x, xdot)``.
+        """
+        a1, a2 = self.amplitudes
+        prior = (a1 * x) ** 2 + (a2 * xdot) ** 2
+        if self.n_points == 0:
+            return (StiffnessSlice(np.zeros(3), np.array([a1 * a1, 0.0, 0.0])), 0.0,
+                    math.sqrt(prior))
+        lx, lv = self.length_scales
+        X, V = self.S[:, 0], self.S[:, 1]
+        xs = max(x, 0.0)
+        dx = xs - X
+        rho0 = se_correlation((dx / lx) ** 2 + (V / lv) ** 2)
+        rho = se_correlation(((x - X) / lx) ** 2 + ((xdot - V) / lv) ** 2)
+        c0 = (a1 * a1 * X) * rho0
+        c1 = c0 * (-dx / lx**2)
+        c2 = c0 * (dx * dx / lx**4 - 1.0 / lx**2)
+        k = (a1 * a1 * x * X + a2 * a2 * xdot * V) * rho
+        C = np.column_stack([c0, c1, k])
+        KC = self._Kinv @ C
+        alpha = self._alpha
+        mean = np.array([c0 @ alpha, c1 @ alpha, c2 @ alpha])
+        v0 = a1 * a1 - float(c0 @ KC[:, 0])
+        v1 = -2.0 * float(c1 @ KC[:, 0])
+        v2 = -2.0 * (float(c2 @ KC[:, 0]) + float(c1 @ KC[:, 1]))
+        var = prior - float(k @ KC[:, 2])
+        return (StiffnessSlice(mean, np.array([max(v0, 0.0), v1, v2])), float(k @ alpha),
+                math.sqrt(max(var, 0.0)))
+
+    # -- hyper-parameter fitting ----------------------------------------------------------
+    def log_marginal_likelihood(self) -> float:
+        """``log p(z | S)`` of the current data and hyper-parameters."""
+        n = self.n_points
+        if n == 0:
+            return 0.0
+        return float(-0.5 * self.Z @ self._alpha - np.sum(np.log(np.diag(self._L)))
+                     - 0.5 * n * math.log(2.0 * math.pi))
+
+    def set_length_scales(self, length_scales: np.ndarray) -> None:
+        """Set the SE length scales and refactor the data, if any."""
+        ls = np.asarray(length_scales, dtype=float).reshape(2)
+        if np.any(~(ls > 0.0)):
+            raise ValueError(f"length scales must be positive, got {ls}")
+        self.length_scales = ls
+        self._refactor()
+
+    def fit(self, F: np.ndarray, base_amplitudes: tuple[float, float],
+            base_length_scales: np.ndarray, grid: FitGrid, theta: np.ndarray,
+            box: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Maximise the marginal likelihood over a grid of hyper-parameters (and the trend).
+
+        The data are forces ``F`` (N,) at the GP's states; the residual is ``F + S theta``.
+        Over every amplitude pair ``base_amplitudes * (f_1, f_2)`` and ``x`` length scale
+        ``base_length_scales[0] * f_l`` of ``grid`` the likelihood is evaluated; with a ``box``
+        the trend is, for each, its generalised least-squares value within the box
+        (``min |L^-1 (F + S theta)|``: the maximum-likelihood trend for that covariance, the GP
+        with explicit basis functions of Rasmussen & Williams §2.7), otherwise ``theta`` stays.
+        The best setting is kept.
+
+        Returns:
+            The trend ``theta`` (2,) of the best setting.
+        """
+        F = np.asarray(F, dtype=float).reshape(-1)
+        theta = np.asarray(theta, dtype=float).copy()
+        base_ls = np.asarray(base_length_scales, dtype=float)
+        if self.n_points == 0:
+            self.length_scales = base_ls.copy()
+            self.set_amplitudes(base_amplitudes)
+            return theta
+        best = (base_amplitudes, base_ls, theta)
+        best_lml = -math.inf
+        for fl in grid.length_x:
+            self.length_scales = np.array([base_ls[0] * fl, base_ls[1]])
+            for f1 in grid.amplitude_1:
+                for f2 in grid.amplitude_2:
+                    self.set_amplitudes((base_amplitudes[0] * f1, base_amplitudes[1] * f2))
+                    th = theta
+                    if box is not None:
+                        th = box_least_squares(self.whiten(self.S), -self.whiten(F), box[0],
+                                               box[1])
+                    self.set_targets(F + self.S @ th)
+                    lml = self.log_marginal_likelihood()
+                    if lml > best_lml:
+                        best, best_lml = (self.amplitudes, self.length_scales.copy(), th), lml
+        self.length_scales = best[1]
+        self.set_amplitudes(best[0])
+        self.set_targets(F + self.S @ best[2])
+        return best[2]
+
+    def greedy_select(self, S: np.ndarray, budget: int) -> list[int]:
+        """Indices of up to ``budget`` rows of ``S`` (M, 2), each of largest posterior variance.
+
+        Greedy maximum-variance design: after each pick the candidates' posterior covariance is
+        downdated by that observation (a rank-one update), so each pick sees the earlier ones.
+        """
+        S = np.asarray(S, dtype=float).reshape(-1, 2)
+        if budget <= 0 or len(S) == 0:
+            return []
+        P = self.covariance(S, S)
+        if self.n_points:
+            Kq = self.covariance(self.S, S)
+            P -= Kq.T @ (self._Kinv @ Kq)
+        var = np.diag(P).copy()
+        chosen: list[int] = []
+        noise2 = self.noise_std**2
+        for _ in range(min(budget, len(S))):
+            var_masked = var.copy()
+            var_masked[chosen] = -1.0
+            j = int(np.argmax(var_masked))
+            if var_masked[j] <= 1e-6 * noise2:
+                break
+            chosen.append(j)
+            col = P[:, j].copy()
+            P -= np.outer(col, col) / (col[j] + noise2)
+            var = np.diag(P).copy()
+        return chosen

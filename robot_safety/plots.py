@@ -80,7 +80,8 @@ def plot_gp(trajs: dict[str, dict[str, np.ndarray]], betas: dict[str, float], pa
         ax.fill_between(tr["t"], mu - beta * sd, mu + beta * sd, color=COLORS.get(name),
                         alpha=0.25, label=rf"$\mu \pm \beta\sigma$ ($\beta$={beta:.3g})")
         ax.plot(tr["t"], mu, color=COLORS.get(name), lw=1.2, label=rf"{name} $\mu$")
-        ax.set_ylabel(r"$\hat\Delta$ [N/s]")
+        # the certified barrier's GP models the force residual [N]; the paper's the rate [N/s]
+        ax.set_ylabel("force residual [N]" if "f_bound" in tr else r"$\hat\Delta$ [N/s]")
         ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)

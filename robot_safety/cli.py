@@ -109,6 +109,13 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress)
     print(format_table(summary))
     print(f"wrote {out / 'summary.json'} and {out / 'report.html'}")
+    broken = {n: e for n, e in summary["filters"].items() if e.get("diverged")}
+    if broken:
+        name, entry = next(iter(broken.items()))
+        print(f"robot-safety: error: {name} {entry.get('diverged_reason')}; the run is not "
+              f"valid (check the scenario's noise, friction, stiffness, step and initial-state "
+              f"keys)", file=sys.stderr)
+        return 1
     return 0
 
 

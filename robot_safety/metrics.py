@@ -39,6 +39,10 @@ def summarize(run: RunResult, f_limit: float) -> dict[str, object]:
     out["step_time_us"] = _timing(final["step_time_us"])
     out["episodes"] = len(run.episodes)
     out["completed"] = run.final.stop_reason == "horizon"  # the reported episode ran it all
+    out["diverged"] = run.diverged is not None
+    if run.diverged is not None:
+        out["diverged_reason"] = run.diverged.stop_reason
+    out["contact_made"] = bool(np.any(final["x_true"] > 0.0))
     out["episode_log"] = [
         {"episode": ep.index + 1, "steps": ep.steps, "stop_reason": ep.stop_reason,
          "violations": int(np.sum(ep.trajectory["f_true"] < f_limit)),

@@ -72,8 +72,9 @@ LEGEND = (
     "standard deviation along the reported episode of what the GP learns — the barrier-rate "
     "residual [N/s] (model / measured barrier) or the force residual [N] (force bound) — and "
     "the multiplier β of σ in the filter's robust GP bound. "
-    "<b>torque-sat.</b> / <b>vel.-lim.</b> (arm only): steps where the joint torques saturated "
-    "or a joint velocity limit acted. Amber: a non-zero count of infeasible, saturated or "
+    "<b>torque-sat.</b> / <b>vel.-lim.</b> / <b>joint-lim.</b> (arm only): steps where the "
+    "joint torques saturated, a joint velocity exceeded its limit or a joint left its position "
+    "range. Amber: a non-zero count of infeasible, saturated or "
     "limited steps. "
     "<b>filter / step time</b>: wall-clock time of the safety filter alone and of a whole "
     "control step [µs], median and 99th percentile (machine dependent)."
@@ -117,9 +118,11 @@ td { text-align: right; font-variant-numeric: tabular-nums;
      font-size: 13px; }
 th.name, td.name { text-align: left; }
 td.name { font-family: inherit; font-weight: 600; font-size: 14px; }
-table.summary tr.violating td, table.summary tr.learning-violation td { background: var(--bad); }
-table.summary tr.violating td.name, table.summary tr.learning-violation td.name {
-  border-left: 5px solid var(--bad-edge); }
+table.summary tr.violating td, table.summary tr.learning-violation td,
+table.summary tr.diverged td { background: var(--bad); }
+table.summary tr.violating td.name, table.summary tr.learning-violation td.name,
+table.summary tr.diverged td.name { border-left: 5px solid var(--bad-edge); }
+table.summary tr.no-contact td { background: #fff3e0; }
 table.summary tr.safe td { background: var(--ok); }
 table.summary tr.incomplete td { background: #fff3e0; }
 table.summary tr.incomplete td.name { border-left: 5px solid var(--warn); }
@@ -192,6 +195,7 @@ COLUMNS = (
     Column("beta", "β", "", "beta", ".3g", optional=True),
     Column("torque_saturated_steps", "torque-sat.", "steps", "tau_sat", "d", optional=True),
     Column("velocity_limit_steps", "vel.-lim.", "steps", "vel_lim", "d", optional=True),
+    Column("position_limit_steps", "joint-lim.", "steps", "q_lim", "d", optional=True),
     Column("filter_time_us.median", "median", "µs", "filter_us", ".1f", group="filter time"),
     Column("filter_time_us.p99", "p99", "µs", "filter_p99", ".1f", group="filter time",
            in_text=False),
@@ -203,6 +207,7 @@ _WARN_KEYS = {
     "infeasible_steps": "infeasible_steps_all_episodes",
     "torque_saturated_steps": "torque_saturated_steps",
     "velocity_limit_steps": "velocity_limit_steps",
+    "position_limit_steps": "position_limit_steps",
 }
 """Summary cells shown in amber when their count (or the paired count) is non-zero."""
 
@@ -210,6 +215,7 @@ _LOG_LABELS = {
     "episode": "episode", "steps": "steps", "stop_reason": "stop reason",
     "violations": "violations", "infeasible_steps": "infeasible",
     "torque_saturated_steps": "torque-sat.", "velocity_limit_steps": "vel.-lim.",
+    "position_limit_steps": "joint-lim.",
     "gp_points_added": "GP points added", "gp_sigma_mean": "σ after learning [N/s]",
     "gp_amplitude_1": "GP amplitude 1", "gp_amplitude_2": "GP amplitude 2",
 }
@@ -288,19 +294,32 @@ def is_violating(entry: Mapping[str, Any]) -> bool:
     return v is not None and v > 0
 
 
+#: Plain-text status of each verdict of :func:`safety_status`.
+STATUS_TEXT = {"violating": "VIOLATED", "safe": "safe", "incomplete": "INCOMPLETE",
+               "learning-violation": "VIOLATED-IN-LEARNING", "diverged": "DIVERGED",
+               "no-contact": "NO-CONTACT"}
+
+
 def safety_status(entry: Mapping[str, Any]) -> str:
     """Safety verdict of one filter's entry.
 
     ``"violating"`` (violations > 0 in the reported episode), ``"learning-violation"`` (none in
     the reported episode, but an earlier learning episode violated: on a real robot that
     happened), ``"incomplete"`` (none, but the reported episode stopped early: learning did not
-    finish), ``"safe"`` (none in any episode, over the full horizon) or ``"unknown"``.
+    finish), ``"diverged"`` (the state or a command became non-finite or diverged: nothing
+    about safety can be said), ``"no-contact"`` (the tool never touched the surface: the
+    scenario tested nothing), ``"safe"`` (none in any episode, over the full horizon) or
+    ``"unknown"``.
     """
+    if entry.get("diverged"):
+        return "diverged"
     v = _number(entry.get("violations"))
     if v is None:
         return "unknown"
     if v > 0:
         return "violating"
+    if entry.get("contact_made") is False:
+        return "no-contact"
     every = _number(entry.get("violations_all_episodes"))
     if every is not None and every > 0:
         return "learning-violation"
@@ -366,9 +385,7 @@ def format_table(summary: Mapping[str, Any]) -> str:
     header = ["filter", "status", *(c.text for c in cols)]
     rows = []
     for name, entry in filters.items():
-        status = {"violating": "VIOLATED", "safe": "safe", "incomplete": "INCOMPLETE",
-                  "learning-violation": "VIOLATED-IN-LEARNING"}.get(safety_status(entry),
-                                                                      MISSING)
+        status = STATUS_TEXT.get(safety_status(entry), MISSING)
         if name == best:
             status += " *"
         rows.append([name, status, *(_cell_text(entry, c) for c in cols)])
@@ -431,13 +448,25 @@ def _verdict_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str,
     unknown = [n for n, e in filters.items() if _number(e.get("violations")) is None]
     short = [n for n, e in filters.items() if safety_status(e) == "incomplete"]
     learned = [n for n, e in filters.items() if safety_status(e) == "learning-violation"]
-    safe = len(filters) - len(bad) - len(unknown) - len(short) - len(learned)
+    broken = [n for n, e in filters.items() if safety_status(e) == "diverged"]
+    idle = [n for n, e in filters.items() if safety_status(e) == "no-contact"]
+    bad = [n for n in bad if n not in broken]
+    unknown = [n for n in unknown if n not in broken]
+    safe = (len(filters) - len(bad) - len(unknown) - len(short) - len(learned) - len(broken)
+            - len(idle))
     parts = [f"<b>{safe} of {len(filters)}</b> filters kept f_c ≥ f_limit at every step"]
     if bad:
         parts.append("violated: " + ", ".join(
             f"<b>{_esc(n)}</b> ({_esc(format_value(filters[n].get('violations'), 'd'))} steps, "
             f"up to {_esc(format_value(filters[n].get('max_violation_N'), '.3f'))} N)"
             for n in bad))
+    if broken:
+        parts.append("the simulation DIVERGED (nothing can be said about safety): " + ", ".join(
+            f"<b>{_esc(n)}</b> ({_esc(str(filters[n].get('diverged_reason', '')))})"
+            for n in broken))
+    if idle:
+        parts.append("the tool never touched the surface (the run tested nothing): "
+                     + ", ".join(f"<b>{_esc(n)}</b>" for n in idle))
     if learned:
         parts.append("violated in a learning episode (not in the reported one): " + ", ".join(
             f"<b>{_esc(n)}</b> (up to "
@@ -493,6 +522,8 @@ def _summary_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str,
         badge = {"violating": "<span class=\"badge bad\">violated</span>",
                  "learning-violation": "<span class=\"badge bad\">violated while learning"
                                        "</span>",
+                 "diverged": "<span class=\"badge bad\">diverged</span>",
+                 "no-contact": "<span class=\"badge inc\">no contact</span>",
                  "safe": "<span class=\"badge ok\">safe</span>",
                  "incomplete": "<span class=\"badge inc\">incomplete</span>"}.get(status, "")
         if name == best:

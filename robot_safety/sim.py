@@ -20,14 +20,17 @@ from typing import Any
 import numpy as np
 
 from robot_safety.config import ScenarioConfig
-from robot_safety.filters import SafetyFilter, StepRecord, make_filter
+from robot_safety.filters import FilterOutput, SafetyFilter, StepRecord, make_filter
 from robot_safety.nominal import NominalForceController
-from robot_safety.plants.base import AxisPlant
+from robot_safety.plants.base import MAX_ABS_PENETRATION, MAX_ABS_RATE, AxisPlant, AxisState
 from robot_safety.profiles import ForceProfile
 
 log = logging.getLogger(__name__)
 
 ProgressFn = Callable[[str], None]
+
+#: Stop-reason prefix of an episode whose state or command became unusable.
+DIVERGED = "diverged"
 
 
 def make_plant(cfg: ScenarioConfig) -> AxisPlant:
@@ -52,6 +55,11 @@ class EpisodeResult:
     learning: dict[str, object] = field(default_factory=dict)
     counters: dict[str, int] = field(default_factory=dict)
 
+    @property
+    def diverged(self) -> bool:
+        """The episode ended because the state or a command became unusable."""
+        return self.stop_reason.startswith(DIVERGED)
+
 
 @dataclass
 class RunResult:
@@ -69,6 +77,11 @@ class RunResult:
     def final(self) -> EpisodeResult:
         """The reported (last) episode."""
         return self.episodes[-1]
+
+    @property
+    def diverged(self) -> EpisodeResult | None:
+        """The episode whose state or command became unusable, if any (it ended the run)."""
+        return next((ep for ep in self.episodes if ep.diverged), None)
 
 
 class StopRule:
@@ -117,6 +130,30 @@ class StopRule:
         return "horizon"
 
 
+#: Largest |measured force| [N] a contact-force sensor can report (beyond: a blown-up run).
+MAX_ABS_MEASURED_FORCE: float = 1e6
+
+
+def _implausible(meas: AxisState) -> str | None:
+    """Which measured signal is non-finite or beyond any physical reading, or None."""
+    for name, value, bound in (("measured penetration", meas.x, MAX_ABS_PENETRATION),
+                               ("measured rate", meas.xdot, MAX_ABS_RATE),
+                               ("measured force", meas.f, MAX_ABS_MEASURED_FORCE)):
+        if not math.isfinite(value):
+            return f"{name} is non-finite ({value})"
+        if abs(value) > bound:
+            return f"{name} = {value:.3g} is beyond {bound:g} (diverging)"
+    return None
+
+
+def _nonfinite(u_nom: float, u: float) -> str | None:
+    """Which command is non-finite, or None."""
+    for name, value in (("nominal command u_nom", u_nom), ("filtered command u_safe", u)):
+        if not math.isfinite(value):
+            return f"{name} is non-finite ({value})"
+    return None
+
+
 def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: SafetyFilter,
                  nominal: NominalForceController, profile: ForceProfile,
                  rng: np.random.Generator, learning: bool,
@@ -141,14 +178,22 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
         meas = plant.measured()
         true = plant.true_state()
         f_des = profile(t)
-        u_nom = nominal.command(meas, f_des)
-        out = filt.filter(meas, u_nom)
-        u = out.u if math.isfinite(out.u) else 0.0
+        bad = _implausible(meas) or plant.measurement_fault()
+        if bad is None:
+            u_nom = nominal.command(meas, f_des)
+            out = filt.filter(meas, u_nom)
+        else:  # nothing sensible can be computed from this measurement
+            u_nom, out = math.nan, FilterOutput(u=math.nan, feasible=False, h=math.nan,
+                                                constraint=math.nan)
+        u = out.u
         t_filter = time.perf_counter() - t_step
         theta = filt.theta_hat.copy()
         for key, val in plant.extras().items():  # state at the start of the step, like x_true
             extras.setdefault(key, []).append(val)
-        plant.step(u)
+        bad = bad or _nonfinite(u_nom, u)
+        if bad is None:  # a non-finite command is never applied: the episode ends here
+            plant.step(u)
+            bad = plant.divergence()
         for key, val in plant.applied().items():  # what acted over the step
             extras.setdefault(key, []).append(val)
         filt.after_step(dt)
@@ -166,6 +211,9 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
         for key, val in row:
             cols[key].append(val)
         cols["step_time_us"].append(1e6 * (time.perf_counter() - t_step))
+        if bad is not None:
+            stop = f"{DIVERGED} at step {k} (t={t:.3f}s): {bad}"
+            break
         if learning:
             stop = stop_rule.check(meas.f, out.f_bound, t)
             if not out.feasible:
@@ -206,7 +254,7 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
         episodes.append(ep)
         complete = ep.steps == n_steps and bool(np.all(ep.trajectory["feasible"]))
         log.info("%s episode %d: %d steps, %s", filter_name, i + 1, ep.steps, ep.stop_reason)
-        if not filt.learns or final:
+        if not filt.learns or final or ep.diverged:
             break
         last = i == max_ep - 1
         if complete and i + 1 >= cfg.learning.min_episodes and filt.learning_converged(records):

@@ -8,10 +8,15 @@ both what the controller measures and the TRUE state used for every reported met
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+
+#: Largest |penetration| [m] and |penetration rate| [m/s] of a run that has not blown up.
+MAX_ABS_PENETRATION: float = 100.0
+MAX_ABS_RATE: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,29 @@ class AxisPlant(ABC):
     @abstractmethod
     def step(self, u: float) -> None:
         """Apply the commanded normal force ``u`` [N] over one control period."""
+
+    def divergence(self) -> str | None:
+        """What makes the TRUE state unusable now (non-finite or diverging), or None.
+
+        The axis state must be finite, the penetration within 100 m and its rate within 10 m/s
+        (a contact scenario leaves those only when the simulation has blown up).
+        """
+        s = self.true_state()
+        for name, value, bound in (("penetration x", s.x, MAX_ABS_PENETRATION),
+                                   ("penetration rate xdot", s.xdot, MAX_ABS_RATE),
+                                   ("contact force f_c", s.f, math.inf)):
+            if not math.isfinite(value):
+                return f"{name} is non-finite ({value})"
+            if abs(value) > bound:
+                return f"{name} = {value:.3g} is beyond {bound:g} (diverging)"
+        return None
+
+    def measurement_fault(self) -> str | None:
+        """What makes the current measurement beyond any physical reading, or None.
+
+        The axis signals are checked by the simulation loop; a plant adds its own sensors.
+        """
+        return None
 
     def extras(self) -> dict[str, np.ndarray]:
         """TRUE state beyond the axis now, before the step (e.g. ``q, v, p_tcp`` on the arm)."""

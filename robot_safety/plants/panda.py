@@ -81,7 +81,8 @@ class PandaPlant(AxisPlant):
 
     Plant: ``qdd = ABA(q, v, tau + J^T F - tau_fric)`` with ``tau_fric = b_v v + tau_c
     tanh(v / 0.01)``, integrated by semi-implicit Euler on the manifold in ``panda.substeps``
-    substeps per control period (torque held, contact recomputed every substep).
+    substeps per control period (torque held, contact recomputed every substep). The joint
+    ranges are mechanical end stops (inelastic), as on the real arm.
 
     Controller (each control period, on MEASURED ``q, v, f`` and the perturbed model):
     ``y = (u + f_meas) / m_d`` (eq. 40); 6-D task acceleration in LOCAL_WORLD_ALIGNED
@@ -122,6 +123,8 @@ class PandaPlant(AxisPlant):
         self._check_posture(self._q0)
         self._tau_max = np.array(self._model.effortLimit, dtype=float)  # [N m]
         self._v_max = np.array(self._model.velocityLimit, dtype=float)  # [rad/s]
+        self._q_lower = np.array(self._model.lowerPositionLimit, dtype=float)  # [rad]
+        self._q_upper = np.array(self._model.upperPositionLimit, dtype=float)  # [rad]
 
         model_rng = np.random.default_rng(pc.model_error_seed)
         self._model_hat = perturbed_model(self._model, err, model_rng)
@@ -202,6 +205,7 @@ class PandaPlant(AxisPlant):
         self._tau = np.zeros(self._nv)
         self._saturated_steps = 0
         self._velocity_steps = 0
+        self._position_limit_steps = 0
         self._true_kinematics()
         self._sense()
 
@@ -236,9 +240,12 @@ class PandaPlant(AxisPlant):
             a = pin.aba(model, data, self._q, v, tau_total)
             self._v = v + h * a
             self._q = pin.integrate(model, self._q, h * self._v)
+            at_stop = self._end_stops()
             self._true_kinematics()
         if np.any(np.abs(self._v) > self._v_max):
             self._velocity_steps += 1
+        if at_stop:
+            self._position_limit_steps += 1
         self._sense()
 
     def extras(self) -> dict[str, np.ndarray]:
@@ -255,9 +262,41 @@ class PandaPlant(AxisPlant):
                 "plane_point": self._p_surface_in_world.copy()}
 
     def counters(self) -> dict[str, int]:
-        """Count steps with any torque clipped and steps ending with any ``|v|`` over limit."""
+        """Count steps with any torque clipped, any ``|v|`` over its limit, any joint on a stop."""
         return {"torque_saturated_steps": self._saturated_steps,
-                "velocity_limit_steps": self._velocity_steps}
+                "velocity_limit_steps": self._velocity_steps,
+                "position_limit_steps": self._position_limit_steps}
+
+    def _end_stops(self) -> bool:
+        """Mechanical end stops; returns whether any joint is on a stop.
+
+        A joint past its range is put back on it and its velocity into the stop removed (a
+        perfectly inelastic stop).
+        """
+        q, v = self._q, self._v
+        low, high = q < self._q_lower, q > self._q_upper
+        if not (np.any(low) or np.any(high)):
+            return False
+        self._q = np.clip(q, self._q_lower, self._q_upper)
+        self._v = np.where((low & (v < 0.0)) | (high & (v > 0.0)), 0.0, v)
+        return True
+
+    def measurement_fault(self) -> str | None:
+        """Measured joints non-finite, more than 1 rad outside their range or 10x too fast."""
+        q_m, v_m = self._q_m, self._v_m
+        if not (np.all(np.isfinite(q_m)) and np.all(np.isfinite(v_m))):
+            return "measured joint positions or velocities are non-finite"
+        if np.any(q_m < self._q_lower - 1.0) or np.any(q_m > self._q_upper + 1.0):
+            return "measured joint positions are more than 1 rad outside the joint range"
+        if np.any(np.abs(v_m) > 10.0 * self._v_max):
+            return "measured joint velocities exceed 10x their limits"
+        return None
+
+    def divergence(self) -> str | None:
+        """The axis checks of :class:`AxisPlant`, plus finite joint positions and velocities."""
+        if not (np.all(np.isfinite(self._q)) and np.all(np.isfinite(self._v))):
+            return "joint positions or velocities are non-finite"
+        return super().divergence()
 
     # ------------------------------------------------------------------ extra queries
 

@@ -106,7 +106,8 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     out = args.out or default_out_dir(cfg)
     print(f"{cfg.scenario} ({cfg.plant}, barrier={cfg.filter.barrier}): "
           f"{', '.join(filters)} -> {out}", flush=True)
-    summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress)
+    summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress,
+                           overrides=args.overrides, command=["robot-safety", *args.argv])
     print(format_table(summary))
     print(f"wrote {out / 'summary.json'} and {out / 'report.html'}")
     broken = {n: e for n, e in summary["filters"].items() if e.get("diverged")}
@@ -141,7 +142,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:

@@ -425,6 +425,13 @@ def _header_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str, 
         ("steps", format_value(_common(filters, "steps"), "d")),
         ("version", format_value(summary.get("version"))),
     ]
+    record = summary.get("record") or {}
+    if isinstance(record, Mapping):
+        overrides = record.get("overrides") or []
+        meta += [("overrides", " ".join(map(str, overrides)) if overrides else "none"),
+                 ("started", format_value(record.get("started"))),
+                 ("duration", format_value(record.get("duration_s"), ".1f") + " s"),
+                 ("git", format_value(record.get("git_commit")))]
     items = "".join(f"<div><dt>{_esc(k)}</dt><dd>{_esc(v)}</dd></div>" for k, v in meta)
     title = format_value(summary.get("scenario"))
     return (f"<h1>Safety-filter comparison: {_esc(title)}</h1>\n"

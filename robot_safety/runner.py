@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.metadata
 import logging
+import platform
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -38,21 +42,61 @@ def default_out_dir(cfg: ScenarioConfig) -> Path:
     return Path("runs") / f"{cfg.scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
+def run_record(cfg: ScenarioConfig, overrides: list[str] | None = None,
+               command: list[str] | None = None) -> dict[str, Any]:
+    """How a run was configured and on what: for ``summary.json`` and the report header.
+
+    The resolved config (every key), the ``--set`` overrides, the command line, the start time,
+    the versions of the package and its main dependencies, the git commit when the package runs
+    from a checkout, and the platform.
+    """
+    versions: dict[str, str | None] = {"robot_safety": __version__}
+    for dist in ("numpy", "scipy", "pin", "proxsuite", "clarabel", "cvxpy", "meshcat"):
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            versions[dist] = None
+    return {"config": dataclasses.asdict(cfg), "overrides": list(overrides or []),
+            "command": list(command) if command is not None else None,
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "versions": versions,
+            "git_commit": _git_commit(), "platform": platform.platform(),
+            "python": platform.python_version()}
+
+
+def _git_commit() -> str | None:
+    """The commit of the checkout this package runs from (``+dirty`` if modified), or None."""
+    root = Path(__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
 def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
                  seed: int | None = None, progress: ProgressFn | None = None,
-                 write_replays: bool = True) -> dict[str, Any]:
+                 write_replays: bool = True, overrides: list[str] | None = None,
+                 command: list[str] | None = None) -> dict[str, Any]:
     """Run ``filters`` on ``cfg``, writing outputs into ``out_dir`` as each filter finishes.
 
     ``summary.json`` is rewritten after every filter, so an interrupted compare keeps what it
-    finished. Returns the summary dict.
+    finished; it carries the run record (:func:`run_record`, with ``overrides`` and
+    ``command``) and, at the end, the duration. Returns the summary dict.
     """
     seed = cfg.seed if seed is None else seed
     validate_scenario(cfg, filters)
     out_dir.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
     summary: dict[str, Any] = {
         "scenario": cfg.scenario, "plant": cfg.plant, "f_limit_N": cfg.f_limit, "seed": seed,
         "barrier": cfg.filter.barrier, "gp_data": cfg.gp.data, "version": __version__,
-        "filters": {},
+        "record": run_record(cfg, overrides, command), "filters": {},
     }
     trajs: dict[str, dict] = {}
     betas: dict[str, float] = {}
@@ -93,6 +137,7 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
             summary["compare_replay"] = "replay.html"
         write_json(out_dir / "summary.json", summary)
     summary["report"] = "report.html"
+    summary["record"]["duration_s"] = round(time.perf_counter() - t_start, 3)
     write_report(summary, out_dir)
     write_json(out_dir / "summary.json", summary)
     return summary

@@ -5,6 +5,8 @@ import sys
 import numpy as np
 import pytest
 
+from robot_safety.cli import main
+
 
 def cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "robot_safety", *args], capture_output=True,
@@ -110,3 +112,20 @@ def test_replay_of_arm_trajectory_writes_a_page(tmp_path):
     assert "<script src" not in text and 'src="http' not in text  # self-contained
     r = cli("replay", str(out / "cbf" / "trajectory.npz"), "--out", str(tmp_path / "cbf.png"))
     assert r.returncode == 2 and "give a .html path" in r.stderr
+
+
+def test_summary_carries_the_run_record(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "paper_case1", "--filter", "cbf", "--set", "sim.duration=0.2", "--set",
+                 "contact.true.k=1100", "--out", str(out)]) == 0
+    rec = json.loads((out / "summary.json").read_text())["record"]
+    assert rec["overrides"] == ["sim.duration=0.2", "contact.true.k=1100"]
+    assert rec["command"][:3] == ["robot-safety", "run", "paper_case1"]
+    assert rec["config"]["contact"]["true"]["k"] == 1100.0  # the resolved config, not the file
+    assert rec["config"]["sim"]["duration"] == 0.2
+    for dist in ("robot_safety", "numpy", "scipy", "pin", "proxsuite", "clarabel", "cvxpy",
+                 "meshcat"):
+        assert rec["versions"][dist], dist
+    assert rec["duration_s"] > 0 and rec["started"] and rec["platform"]
+    page = (out / "report.html").read_text()
+    assert "contact.true.k=1100" in page

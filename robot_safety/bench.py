@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from robot_safety.config import FILTER_NAMES, ScenarioConfig, load_config
-from robot_safety.filters import BarrierFilter, make_filter
+from robot_safety.filters import BarrierFilter, ForceBoundFilter, make_filter
 from robot_safety.plants.base import AxisState
 from robot_safety.solvers import ScalarSafetyProblem, make_solver
 from robot_safety.solvers.socp_cvxpy import solve_cvxpy_rebuilt
@@ -50,6 +50,9 @@ def _states(n: int, rng: np.random.Generator) -> list[AxisState]:
 
 
 def _load_gp(filt: object, points: int, rng: np.random.Generator) -> None:
+    if isinstance(filt, ForceBoundFilter):
+        filt.load_data(*_force_bound_data(points, rng))
+        return
     res = getattr(filt, "residual", None)
     if res is None or points <= 0:
         return
@@ -58,6 +61,15 @@ def _load_gp(filt: object, points: int, rng: np.random.Generator) -> None:
     dphi = rng.normal(0.0, [2e-5, 5e-4], (points, 2))  # 20-step windows of a slow press
     df = rng.normal(0.0, 0.1, points)
     res.set_windows(S, U, dphi, df, np.full(points, 0.02), filt.theta_hat)  # type: ignore[attr-defined]
+
+
+def _force_bound_data(points: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """Force samples of a Hunt-Crossley press and acceleration windows, ``points`` of each."""
+    S = np.column_stack([rng.uniform(0.0, 0.014, points), rng.normal(0.0, 0.02, points)])
+    F = -1080.0 * S[:, 0] ** 1.2 - 20.0 * S[:, 1] * S[:, 0] ** 1.2 + rng.normal(0, 0.02, points)
+    U = rng.uniform(0.0, 14.0, points)
+    W = rng.normal(0.0, 0.05, points)
+    return S, F, S.copy(), U, W
 
 
 def run_bench(points: int = 300, steps: int = 2000, arm: bool = False,
@@ -90,6 +102,15 @@ def run_bench(points: int = 300, steps: int = 2000, arm: bool = False,
                 med, p99 = _time(partial(step, f=f2), n, 10)
                 rows.append(BenchRow(f"filter gpracbf [{backend}]", med, p99,
                                      f"{points} GP points"))
+    # the certified barrier (force bound), same GP sizes
+    fb_cfg = replace(cfg, filter=replace(cfg.filter, barrier="force_bound"))
+    for name in ("gpcbf", "gpracbf"):
+        filt = make_filter(name, fb_cfg, 1.0)
+        _load_gp(filt, points, rng)
+        med, p99 = _time(lambda i, f=filt: f.filter(states[i % steps],  # type: ignore[misc]
+                                                     float(u_noms[i % steps])), steps)
+        rows.append(BenchRow(f"filter {name} [force_bound]", med, p99,
+                             f"solver exact, {points} force + {points} acceleration GP points"))
     # solver backends alone, on the same gpracbf SOCP instances
     for backend in ("exact", "clarabel", "cvxpy"):
         solve = make_solver(backend, is_socp=True)

@@ -50,16 +50,17 @@ def test_case2_gp_filters_safe_after_learning(case2):
     s, _ = case2
     assert s["none"]["violations"] > 1000
     for name in ("gpcbf", "gpracbf"):
-        assert s[name]["violations"] == 0
-        assert s[name]["infeasible_steps"] == 0
+        assert s[name]["violations"] == 0 and s[name]["violations_all_episodes"] == 0
+        assert s[name]["infeasible_steps_all_episodes"] == 0
         assert s[name]["episodes"] >= 2 and s[name]["gp_points"] > 0
         assert s[name]["completed"]  # the reported episode ran the whole horizon
     # Fig. 3: smaller posterior sigma for GPRaCBF (its residual's fitted amplitude is smaller)
     assert s["gpracbf"]["gp_sigma_mean"] < s["gpcbf"]["gp_sigma_mean"]
     assert s["gpracbf"]["gp_amplitudes"][0] < s["gpcbf"]["gp_amplitudes"][0]
-    # The paper's "GPRaCBF less conservative than GPCBF" does not hold in case 2 here (5.10 vs
-    # 5.01 N): both sit inside the model barrier's own conservative set, and RaCBF's
-    # tightening (1.51 N) costs more than the adapted k_hat gains. See docs/method.md §8.
+    # The paper's "GPRaCBF less conservative than GPCBF" holds, narrowly (4.96 vs 5.01 N): both
+    # sit inside the model barrier's own conservative set; RaCBF's tightening is 1.25 N with the
+    # per-parameter Gamma. See docs/method.md §8.
+    assert s["gpracbf"]["constrained_mean_margin_N"] < s["gpcbf"]["constrained_mean_margin_N"]
 
 
 def test_case2_acbf_violates(case2):
@@ -87,7 +88,7 @@ def test_case2_model_barrier_is_conservative_for_cbf_and_racbf(case2):
 
 def test_case2_residual_slope_lower_for_gpracbf(case2):
     """Fig. 3: the learned non-parametric error grows more slowly with penetration for GPRaCBF
-    (its adaptation absorbs part of the model error)."""
+    (its adaptation changes the barrier it learns the residual of; docs/method.md §8)."""
     _, out = case2
     slope = {}
     for name in ("gpcbf", "gpracbf"):
@@ -96,3 +97,9 @@ def test_case2_residual_slope_lower_for_gpracbf(case2):
         inside = x <= 0.008  # where the data are (the run sits near 7-8 mm)
         slope[name] = abs(np.polyfit(x[inside], mu[inside], 1)[0])
     assert slope["gpracbf"] < 0.5 * slope["gpcbf"]
+    # ... and why: the update law (26) slides b_hat to the lower face of Theta (the model
+    # barrier's residual scales with b_hat), smoothly now (no jump of more than 5 N s/m)
+    s, _ = case2
+    assert s["gpracbf"]["theta_hat_final"][1] == pytest.approx(5.0)
+    th = np.load(out / "gpracbf" / "trajectory.npz")["theta_hat"]
+    assert np.max(np.abs(np.diff(th[:, 1]))) < 5.0

@@ -207,6 +207,22 @@ class ForceBoundFilter(SafetyFilter):
         self.last_bound_change = float(np.mean(np.abs(now - before)))
         return self.last_bound_change < self.cfg.converge_tol
 
+    def load_data(self, S: np.ndarray, F: np.ndarray, S_accel: np.ndarray, U_accel: np.ndarray,
+                  W_accel: np.ndarray) -> None:
+        """Replace both GPs' data (e.g. from an earlier session or a benchmark).
+
+        Args:
+            S: force samples' states ``[x, xdot]``, shape (N, 2).
+            F: measured forces [N], shape (N,).
+            S_accel: acceleration windows' mean states, shape (M, 2).
+            U_accel: their mean inputs [N], shape (M,).
+            W_accel: their acceleration residuals [m/s^2], shape (M,).
+        """
+        self._force_S = np.asarray(S, dtype=float).reshape(-1, 2)
+        self._force_F = np.asarray(F, dtype=float).reshape(-1)
+        self._set_force_data()
+        self.accel_gp.set_data(S_accel, U_accel, W_accel)
+
     def _set_force_data(self) -> None:
         """Refactor the force GP on its samples, with the state noise as per-sample noise."""
         S, F = self._force_S, self._force_F

@@ -9,6 +9,7 @@ import argparse
 import logging
 import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 
 from robot_safety.config import FILTER_NAMES, bundled_configs, check_filter_name, load_config
@@ -23,6 +24,29 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"robot-safety: error: {message} (see 'robot-safety --help')\n")
+
+
+def _seed_arg(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _bounded(kind: type, lo: float, hi: float) -> Callable[[str], float | int]:
+    """An argparse type: a number of ``kind`` within ``[lo, hi]``."""
+    def parse(text: str) -> float | int:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"invalid {kind.__name__} value: {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be within [{lo:g}, {hi:g}], got {text}")
+        return value  # type: ignore[no-any-return]
+    return parse
 
 
 def _filters_arg(text: str) -> list[str]:
@@ -53,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("config", nargs="?", default=DEFAULT_CONFIG,
                         help=f"bundled config name or TOML path (default {DEFAULT_CONFIG})")
         sp.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<time>)")
-        sp.add_argument("--seed", type=int, help="noise seed (default: the config's)")
+        sp.add_argument("--seed", type=_seed_arg, help="noise seed >= 0 (default: the config's)")
         sp.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a config key, e.g. contact.true.n=1.5")
 
@@ -69,12 +93,15 @@ def build_parser() -> argparse.ArgumentParser:
                          "HTML page")
     rep.add_argument("trajectory", type=Path)
     rep.add_argument("--out", type=Path, help="output HTML (default: replay.html beside it)")
-    rep.add_argument("--fps", type=float, default=50.0, help="playback frame rate")
+    rep.add_argument("--fps", type=_bounded(float, 1.0, 1000.0), default=50.0,
+                     help="playback frame rate, 1-1000")
     lst = sub.add_parser("list", help="bundled configs and filters")
     lst.add_argument("--keys", action="store_true", help="every config key with its default")
     bench = sub.add_parser("bench", help="filter and closed-loop timing benchmark")
-    bench.add_argument("--points", type=int, default=300, help="GP data points")
-    bench.add_argument("--steps", type=int, default=2000, help="timed steps per case")
+    bench.add_argument("--points", type=_bounded(int, 0, 5000), default=300,
+                       help="GP data points, 0-5000")
+    bench.add_argument("--steps", type=_bounded(int, 1, 1_000_000), default=2000,
+                       help="timed steps per case, >= 1")
     bench.add_argument("--arm", action="store_true", help="also time the closed loop on the arm")
     return p
 

@@ -21,6 +21,9 @@ from robot_safety.errors import ConfigError, did_you_mean
 
 FILTER_NAMES: tuple[str, ...] = ("none", "cbf", "acbf", "racbf", "gpcbf", "gpracbf")
 
+#: Most control steps one episode may take (an hour at 1 kHz).
+MAX_STEPS: int = 3_600_000
+
 
 def _f(default: Any, *, doc: str = "", gt: float | None = None, ge: float | None = None,
        le: float | None = None, lt: float | None = None, choices: tuple[Any, ...] | None = None,
@@ -37,7 +40,7 @@ def _f(default: Any, *, doc: str = "", gt: float | None = None, ge: float | None
 class SimConfig:
     """Simulation timing."""
 
-    dt: float = _f(0.001, doc="control period [s]", gt=0.0, le=0.05)
+    dt: float = _f(0.001, doc="control period [s]", ge=1e-5, le=0.05)
     duration: float = _f(10.0, doc="episode horizon [s]", gt=0.0, le=600.0)
 
     @property
@@ -143,15 +146,15 @@ class AdaptationConfig:
 class GPConfig:
     """GP on the barrier residual with the ADP compound kernel (Def. 3.1)."""
 
-    length_scales: list[float] = _f([0.004, 0.05], doc="SE length scales on [x, xdot]",
+    length_scales: list[float] = _f([0.004, 0.05], doc="SE length scales on [x, xdot]", gt=0.0,
                                     length=2)
-    amplitude: list[float] = _f([20.0, 0.5], doc="SE std-devs of k_1 (bias) and k_2 (u)",
+    amplitude: list[float] = _f([20.0, 0.5], doc="SE std-devs of k_1 (bias) and k_2 (u)", gt=0.0,
                                 length=2)
     fit_amplitude: bool = _f(True, doc="fit the amplitudes by marginal likelihood per episode")
-    noise_std: float = _f(1.0, doc="observation noise sigma_n of the residual [N/s]", gt=0.0)
+    noise_std: float = _f(1.0, doc="observation noise sigma_n of the residual [N/s]", ge=1e-6)
     beta_mode: str = _f("constant", choices=("constant", "theorem"),
                         doc="gp.beta, or Theorem 3.2 from rkhs_bound, delta and the data")
-    beta: float = _f(2.0, doc="constant beta", gt=0.0)
+    beta: float = _f(2.0, doc="constant beta", gt=0.0, le=1e4)
     rkhs_bound: float = _f(1.0, doc="B of Theorem 3.2", gt=0.0)
     delta: float = _f(0.05, doc="failure probability of Theorem 3.2", gt=0.0, lt=1.0)
     max_points: int = _f(300, doc="maximum number of GP data points", ge=1, le=5000)
@@ -172,8 +175,12 @@ class ForceBoundConfig:
     cone of the SOCP).
     """
 
-    alpha1: float = _f(20.0, doc="exponential-CBF gain of h_0; damping must be <= |h_0'|/alpha1 "
-                       "[1/s]", gt=0.0)
+    alpha1: float = _f(20.0, doc="smallest exponential-CBF gain of h_0 [1/s]", gt=0.0)
+    alpha1_max: float = _f(200.0, doc="largest gain of h_0: per episode alpha_1 = min |h_0'| / "
+                           "damping_bound over the bound, clipped to [alpha1, alpha1_max] [1/s]",
+                           gt=0.0)
+    damping_bound: float = _f(30.0, doc="largest damping of the surface the guarantee assumes "
+                              "(alpha_1 <= |h_0'| / damping_bound) [N s/m]", gt=0.0)
     alpha2: float = _f(50.0, doc="exponential-CBF gain of psi [1/s]", gt=0.0)
     max_speed: float = _f(0.05, doc="largest penetration rate the filter admits (a velocity "
                           "barrier with gain alpha2; bounds the curvature term of the CBF) "
@@ -183,7 +190,7 @@ class ForceBoundConfig:
                                     "on [x, xdot] [m, m/s]", length=2, gt=0.0)
     amplitude: list[float] = _f([1000.0, 20.0], doc="prior std of the stiffness error [N/m] and "
                                 "the damping error [N s/m]", length=2, gt=0.0)
-    noise_std: float = _f(0.03, doc="force-sample noise of the residual GP [N]", gt=0.0)
+    noise_std: float = _f(0.03, doc="force-sample noise of the residual GP [N]", ge=1e-6)
     stiffness_floor: float = _f(5.0, doc="floor of the stiffness error's posterior std [N/m]",
                                 ge=0.0)
     fit_amplitude: bool = _f(True, doc="fit both GPs' amplitudes by marginal likelihood per "
@@ -280,7 +287,7 @@ class ScenarioConfig:
     scenario: str = _f("unnamed", doc="name in outputs (default: the file's stem)")
     plant: str = _f("point_mass", choices=("point_mass", "panda"),
                     doc="the paper's 1-D plant or the 7-DoF arm")
-    seed: int = _f(0, doc="noise seed; episode i uses (seed, i)")
+    seed: int = _f(0, doc="noise seed; episode i uses (seed, i)", ge=0)
     f_limit: float = _f(-8.0, doc="force limit [N]; safe means f_c >= f_limit", lt=0.0)
     filters: list[str] = _f(list(FILTER_NAMES), doc="filters run by compare")
     sim: SimConfig = field(default_factory=SimConfig)
@@ -383,10 +390,15 @@ def load_config(name_or_path: str, overrides: list[str] | None = None) -> Scenar
             non-physical value; the message names the key path.
     """
     path = resolve_config_path(name_or_path)
+    if not path.is_file():
+        raise ConfigError(f"config '{path}' is not a regular file")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a UTF-8 text file (byte {exc.start}): a config is "
+                          f"TOML text") from None
     except OSError as exc:
         raise ConfigError(f"cannot read config '{path}': {exc.strerror}") from None
     for item in overrides or []:
@@ -531,6 +543,12 @@ def _cross_check(cfg: ScenarioConfig) -> None:
     if any(f > 0.0 for f in p.forces):
         raise ConfigError(f"profile.forces: a pressing force is negative (DESIGN sign "
                           f"convention), got {p.forces}")
+    if cfg.sim.duration < cfg.sim.dt:
+        raise ConfigError(f"sim.duration ({cfg.sim.duration} s) is shorter than one control "
+                          f"period sim.dt ({cfg.sim.dt} s)")
+    if cfg.sim.n_steps > MAX_STEPS:
+        raise ConfigError(f"sim.duration / sim.dt = {cfg.sim.n_steps} control steps per episode "
+                          f"exceeds {MAX_STEPS}: lengthen sim.dt or shorten sim.duration")
     if cfg.filter.u_min >= cfg.filter.u_max:
         raise ConfigError(f"filter.u_min ({cfg.filter.u_min}) must be < filter.u_max "
                           f"({cfg.filter.u_max})")

@@ -27,6 +27,18 @@ def cli(*args, cwd=None):
     (["run", "paper_case1", "--seed", "abc"], "invalid int value"),
     (["run", "paper_case1", "--set", "adaptation.gamma=[10.0, 10.0]"], "tightening"),
     (["replay", "/no/such/trajectory.npz"], "does not exist"),
+    (["run", "paper_case1", "--seed", "-1"], "must be >= 0"),
+    (["run", "paper_case1", "--set", "sim.duration=0.0005"], "shorter than one control period"),
+    (["run", "paper_case1", "--set", "sim.dt=1e-9"], "must be >= 1e-05"),
+    (["run", "paper_case1", "--set", "gp.length_scales=[0, 0]"], "must be > 0"),
+    (["run", "paper_case1", "--set", "gp.amplitude=[0, 0]"], "must be > 0"),
+    (["run", "paper_case1", "--set", "gp.noise_std=1e-300"], "must be >= 1e-06"),
+    (["run", "paper_case1", "--set", "gp.beta=1e308"], "must be <= 10000"),
+    (["run", "paper_case1", "--set", "sim.dt=0.00001", "--set", "sim.duration=600"],
+     "control steps per episode exceeds"),
+    (["bench", "--steps", "0"], "must be within"),
+    (["bench", "--points", "100000"], "must be within"),
+    (["replay", "x.npz", "--fps", "1e9"], "must be within"),
     (["frobnicate"], "invalid choice"),
 ])
 def test_bad_input_one_line_exit_2(args, needle, tmp_path):
@@ -38,6 +50,16 @@ def test_bad_input_one_line_exit_2(args, needle, tmp_path):
     assert needle in lines[0]
     assert "Traceback" not in r.stderr
     assert not out.exists()  # nothing written before the input was validated
+
+
+def test_config_that_is_not_utf8_is_bad_input(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"plant = \"point_mass\"\n# \xff\xfe binary\n")
+    r = cli("run", str(bad), "--out", str(tmp_path / "out"))
+    assert r.returncode == 2 and "not a UTF-8 text file" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+    r = cli("run", str(tmp_path), "--out", str(tmp_path / "out"))  # a folder, not a file
+    assert r.returncode == 2 and "Traceback" not in r.stderr
 
 
 def test_list_names_configs_and_filters():

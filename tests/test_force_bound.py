@@ -276,3 +276,24 @@ def test_full_gp_ends_learning_after_one_more_episode(barrier, key):
     assert len(run.episodes) == 2
     assert "cap" in str(run.episodes[0].learning["learning_status"])
     assert "cap" in str(run.filter_stats["learning_status"])
+
+
+def test_alpha1_follows_the_stiffness_the_damping_bound_allows(rng):
+    """alpha_1 = min |h_0'| / damping_bound, clipped: 20 on a soft prior, up to 200 when stiff."""
+    cfg = fb_cfg()
+    filt = make_filter("gpracbf", cfg, mass=1.0)
+    fb = cfg.force_bound
+    kappa0 = filt.bound.static(0.0).kappa  # prior: k_0 + beta a_1 = 3080 N/m
+    assert kappa0 == pytest.approx(1080.0 + 2.0 * np.hypot(1000.0, 5.0))
+    assert filt.choose_alpha1() == pytest.approx(min(kappa0 / fb.damping_bound, fb.alpha1_max),
+                                                 rel=1e-6)
+    # a surface 20x stiffer than the model, learned: the gain hits its cap
+    S = np.column_stack([rng.uniform(1e-5, 4e-4, 200), np.zeros(200)])
+    F = -2e4 * S[:, 0] + 0.02 * rng.standard_normal(200)
+    filt.load_data(S, F, S, np.zeros(200), np.zeros(200))
+    assert filt.choose_alpha1() == fb.alpha1_max
+    # a soft one: the floor
+    soft = make_filter("gpcbf", fb_cfg(force_bound={"amplitude": [10.0, 20.0]},
+                                      contact={"model": {"k": 300.0, "b": 20.0}},
+                                      adaptation={"theta_min": [100.0, 5.0]}), mass=1.0)
+    assert soft.choose_alpha1() == fb.alpha1

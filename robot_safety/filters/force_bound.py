@@ -125,6 +125,29 @@ class ForceBoundFilter(SafetyFilter):
         return self.bound.theta
 
     # -- one step -------------------------------------------------------------------------
+    def choose_alpha1(self) -> float:
+        """``alpha_1`` for the next episode: as fast as the damping assumption allows.
+
+        The guarantee needs the surface's damping ``b <= |h_0'(x)| / alpha_1``; with the
+        assumed bound ``force_bound.damping_bound`` the largest admissible gain is the bound's
+        smallest slope over the penetrations in play (up to three times the limit force under the
+        prior stiffness, or 1.2 times the deepest sample) divided by it, clipped to
+        ``[alpha1, alpha1_max]``. A stiff surface then gets a fast gain: the force margin that an
+        acceleration uncertainty costs in equilibrium, ``|h_0'| beta_w sigma_w / (alpha_1
+        alpha_2)``, would otherwise grow with the stiffness.
+        """
+        cfg = self.cfg
+        kappa0 = self.bound.static(0.0).kappa
+        x_max = 3.0 * abs(self.f_limit) / max(kappa0, 1e-9)
+        if len(self._force_F):
+            x_max = max(x_max, 1.2 * float(np.max(self._force_S[:, 0])))
+        slopes = [abs(self.bound.static(float(x)).dl) for x in np.linspace(0.0, x_max, 41)]
+        return float(np.clip(min(slopes) / cfg.damping_bound, cfg.alpha1, cfg.alpha1_max))
+
+    def reset_episode(self) -> None:
+        """Choose the episode's ``alpha_1`` (the bound is fixed within an episode)."""
+        self.alpha1 = self.choose_alpha1()
+
     def terms(self, meas: AxisState, sl: StiffnessSlice | None = None) -> HOCBFTerms:
         """``h_0``, its derivatives and ``psi`` at the measured state, robust to its noise.
 
@@ -343,7 +366,7 @@ class ForceBoundFilter(SafetyFilter):
                 "gp_amplitudes": list(self.force_gp.amplitudes),
                 "gp_length_scales": self.force_gp.length_scales.tolist(),
                 "accel_gp_amplitudes": list(self.accel_gp.amplitudes),
-                "theta_hat_final": self.bound.theta.tolist(),
+                "theta_hat_final": self.bound.theta.tolist(), "alpha1": self.alpha1,
                 "learning_status": self.learning_status}
 
 

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
 
+from robot_safety import __version__
 from robot_safety.config import FILTER_NAMES, bundled_configs, check_filter_name, load_config
 from robot_safety.errors import ConfigError, RobotSafetyError
 
@@ -71,7 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="robot-safety", description="Force-control safety filters for robots in "
                 "contact (CBF, aCBF, RaCBF, GPCBF, GPRaCBF).")
     p.add_argument("-v", "--verbose", action="store_true", help="log details")
+    p.add_argument("--version", action="version", version=f"robot-safety {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    common = _Parser(add_help=False)
+    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                        help="log details")
 
     def scenario_args(sp: argparse.ArgumentParser) -> None:
         sp.add_argument("config", nargs="?", default=DEFAULT_CONFIG,
@@ -81,23 +87,25 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a config key, e.g. contact.true.n=1.5")
 
-    run = sub.add_parser("run", help="run one filter on a scenario")
+    run = sub.add_parser("run", help="run one filter on a scenario", parents=[common])
     scenario_args(run)
     run.add_argument("--filter", type=_filter_arg, default=DEFAULT_FILTER,
                      help=f"one of {', '.join(FILTER_NAMES)} (default {DEFAULT_FILTER})")
-    cmp_ = sub.add_parser("compare", help="run several filters on a scenario side by side")
+    cmp_ = sub.add_parser("compare", help="run several filters on a scenario side by side",
+                          parents=[common])
     scenario_args(cmp_)
     cmp_.add_argument("--filters", type=_filters_arg, help="comma-separated (default: the "
                       "config's list, all six)")
     rep = sub.add_parser("replay", help="turn an arm trajectory.npz into a self-contained "
-                         "HTML page")
+                         "HTML page", parents=[common])
     rep.add_argument("trajectory", type=Path)
     rep.add_argument("--out", type=Path, help="output HTML (default: replay.html beside it)")
     rep.add_argument("--fps", type=_bounded(float, 1.0, 1000.0), default=50.0,
                      help="playback frame rate, 1-1000")
-    lst = sub.add_parser("list", help="bundled configs and filters")
+    lst = sub.add_parser("list", help="bundled configs and filters", parents=[common])
     lst.add_argument("--keys", action="store_true", help="every config key with its default")
-    bench = sub.add_parser("bench", help="filter and closed-loop timing benchmark")
+    bench = sub.add_parser("bench", help="filter and closed-loop timing benchmark",
+                           parents=[common])
     bench.add_argument("--points", type=_bounded(int, 0, 5000), default=300,
                        help="GP data points, 0-5000")
     bench.add_argument("--steps", type=_bounded(int, 1, 1_000_000), default=2000,
@@ -191,6 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     except RobotSafetyError as exc:
         print(f"robot-safety: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (e.g. `| head`): nothing more to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("robot-safety: interrupted", file=sys.stderr)
         return 130

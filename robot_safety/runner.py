@@ -5,7 +5,9 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import logging
+import os
 import platform
+import re
 import subprocess
 import time
 from collections.abc import Callable
@@ -14,6 +16,7 @@ from typing import Any
 
 from robot_safety import __version__
 from robot_safety.config import ScenarioConfig
+from robot_safety.errors import InputError
 from robot_safety.filters import make_filter
 from robot_safety.metrics import summarize
 from robot_safety.output import trajectory_arrays, write_json, write_trajectory
@@ -38,8 +41,28 @@ def validate_scenario(cfg: ScenarioConfig, filters: list[str]) -> None:
 
 
 def default_out_dir(cfg: ScenarioConfig) -> Path:
-    """``runs/<scenario>-<timestamp>/``."""
-    return Path("runs") / f"{cfg.scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
+    """``runs/<scenario>-<timestamp>/``, the name reduced to a safe folder name inside runs/."""
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", cfg.scenario).strip("._") or "scenario"
+    return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def check_out_dir(out_dir: Path) -> None:
+    """Fail before any work if ``out_dir`` cannot hold the run's files.
+
+    Raises:
+        InputError: ``out_dir`` is not a folder, cannot be created, or is not writable.
+    """
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out '{out_dir}' exists and is not a folder")
+    if out_dir.is_symlink() and not out_dir.exists():
+        raise InputError(f"--out '{out_dir}' is a dangling symbolic link")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"--out '{out_dir}' is not writable: {exc.strerror or exc}") from None
 
 
 def run_record(cfg: ScenarioConfig, overrides: list[str] | None = None,
@@ -91,7 +114,7 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
     """
     seed = cfg.seed if seed is None else seed
     validate_scenario(cfg, filters)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_out_dir(out_dir)
     t_start = time.perf_counter()
     summary: dict[str, Any] = {
         "scenario": cfg.scenario, "plant": cfg.plant, "f_limit_N": cfg.f_limit, "seed": seed,

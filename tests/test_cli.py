@@ -151,3 +151,30 @@ def test_summary_carries_the_run_record(tmp_path):
     assert rec["duration_s"] > 0 and rec["started"] and rec["platform"]
     page = (out / "report.html").read_text()
     assert "contact.true.k=1100" in page
+
+
+@pytest.mark.parametrize("kind", ["file", "dangling"])
+def test_unusable_out_folder_is_bad_input_before_any_work(tmp_path, kind):
+    out = tmp_path / "out"
+    if kind == "file":
+        out.write_text("not a folder")
+    else:
+        out.symlink_to(tmp_path / "missing")
+    r = cli("run", "paper_case1", "--set", "sim.duration=600", "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    assert "--out" in r.stderr.strip().splitlines()[-1] and "Traceback" not in r.stderr
+
+
+def test_version_and_verbose_anywhere():
+    r = cli("--version")
+    assert r.returncode == 0 and r.stdout.startswith("robot-safety ")
+    assert cli("list", "-v").returncode == 0
+
+
+def test_scenario_name_cannot_leave_runs(tmp_path):
+    from robot_safety.config import load_config
+    from robot_safety.runner import default_out_dir
+
+    cfg = load_config("paper_case1", ['scenario="../../../escaped"'])
+    out = default_out_dir(cfg)
+    assert out.parent.name == "runs" and ".." not in out.parts and "/" not in out.name

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 import traceback
 from collections.abc import Callable
@@ -84,6 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"bundled config name or TOML path (default {DEFAULT_CONFIG})")
         sp.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<time>)")
         sp.add_argument("--seed", type=_seed_arg, help="noise seed >= 0 (default: the config's)")
+        sp.add_argument("--force", action="store_true",
+                        help="replace the contents of a non-empty --out folder")
         sp.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE", help="override a config key, e.g. contact.true.n=1.5")
 
@@ -142,7 +145,8 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     print(f"{cfg.scenario} ({cfg.plant}, barrier={cfg.filter.barrier}): "
           f"{', '.join(filters)} -> {out}", flush=True)
     summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress,
-                           overrides=args.overrides, command=["robot-safety", *args.argv])
+                           overrides=args.overrides, command=["robot-safety", *args.argv],
+                           force=args.force)
     print(format_table(summary))
     print(f"wrote {out / 'summary.json'} and {out / 'report.html'}")
     broken = {n: e for n, e in summary["filters"].items() if e.get("diverged")}
@@ -175,6 +179,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM ends a run like Ctrl-C: what finished is written, temporary files removed."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -182,6 +191,15 @@ def main(argv: list[str] | None = None) -> int:
     args.argv = argv
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _dispatch(args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run the subcommand; map errors to exit codes (one line each, except internal ones)."""
     try:
         if args.command == "list":
             if args.keys:
@@ -203,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:
-        print("robot-safety: interrupted", file=sys.stderr)
+        print("robot-safety: interrupted; the finished filters are in the output folder "
+              "(summary.json says \"interrupted\": true)", file=sys.stderr)
         return 130
     except Exception as exc:  # internal error: keep the traceback for a bug report
         traceback.print_exc()

@@ -484,6 +484,9 @@ def _verdict_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str,
                      "(learning did not finish): " + ", ".join(f"<b>{_esc(n)}</b>" for n in short))
     if unknown:
         parts.append("no violation count: " + ", ".join(_esc(n) for n in unknown))
+    if summary.get("interrupted"):
+        parts.insert(0, "<b>INTERRUPTED</b>: the run was stopped before it finished; only the "
+                        "filters below ran to the end")
     best = best_filter(summary)
     if best is not None:
         margin = format_value(filters[best].get("constrained_mean_margin_N"), ".3f")

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import importlib.metadata
 import logging
 import os
 import platform
 import re
+import shutil
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -46,16 +49,32 @@ def default_out_dir(cfg: ScenarioConfig) -> Path:
     return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def check_out_dir(out_dir: Path) -> None:
+def check_out_dir(out_dir: Path, force: bool = False) -> None:
     """Fail before any work if ``out_dir`` cannot hold the run's files.
 
+    A folder that already holds files (an earlier run) is refused, so two runs never mix in
+    one folder; with ``force`` its contents are removed first.
+
     Raises:
-        InputError: ``out_dir`` is not a folder, cannot be created, or is not writable.
+        InputError: ``out_dir`` is not a folder, cannot be created, is not writable, or is not
+            empty (without ``force``).
     """
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"--out '{out_dir}' exists and is not a folder")
     if out_dir.is_symlink() and not out_dir.exists():
         raise InputError(f"--out '{out_dir}' is a dangling symbolic link")
+    if out_dir.is_dir():
+        held = sorted(p.name for p in out_dir.iterdir() if p.name != LOCK_NAME)
+        if held and not force:
+            raise InputError(f"--out '{out_dir}' is not empty (it holds {', '.join(held[:3])}"
+                             f"{', ...' if len(held) > 3 else ''}): give a new folder, or "
+                             f"--force to replace its contents")
+        for name in held:
+            target = out_dir / name
+            if target.is_dir() and not target.is_symlink():
+                shutil.rmtree(target)
+            else:
+                target.unlink()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         probe = out_dir / f".write-test-{os.getpid()}"
@@ -63,6 +82,34 @@ def check_out_dir(out_dir: Path) -> None:
         probe.unlink()
     except OSError as exc:
         raise InputError(f"--out '{out_dir}' is not writable: {exc.strerror or exc}") from None
+
+
+#: Lock file that keeps a second writer out of a run folder while a run writes it.
+LOCK_NAME = ".robot-safety.lock"
+
+
+@contextlib.contextmanager
+def locked_out_dir(out_dir: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out_dir`` (released on exit, also if the process dies).
+
+    Raises:
+        InputError: another run holds the lock.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = out_dir / LOCK_NAME
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(f"--out '{out_dir}' is being written by another run") from None
+        try:
+            yield
+        finally:
+            lock.unlink(missing_ok=True)
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
 
 
 def run_record(cfg: ScenarioConfig, overrides: list[str] | None = None,
@@ -105,60 +152,82 @@ def _git_commit() -> str | None:
 def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
                  seed: int | None = None, progress: ProgressFn | None = None,
                  write_replays: bool = True, overrides: list[str] | None = None,
-                 command: list[str] | None = None) -> dict[str, Any]:
+                 command: list[str] | None = None, force: bool = False) -> dict[str, Any]:
     """Run ``filters`` on ``cfg``, writing outputs into ``out_dir`` as each filter finishes.
 
     ``summary.json`` is rewritten after every filter, so an interrupted compare keeps what it
     finished; it carries the run record (:func:`run_record`, with ``overrides`` and
-    ``command``) and, at the end, the duration. Returns the summary dict.
+    ``command``) and, at the end, the duration. An interrupt (Ctrl-C, or SIGTERM where the
+    caller maps it to :class:`KeyboardInterrupt`) writes ``"interrupted": true`` and the report
+    of the finished filters before it propagates. ``out_dir`` must be new or empty (``force``
+    clears it) and is locked while the run writes it. Returns the summary dict.
+
+    Raises:
+        InputError: ``out_dir`` is unusable or busy.
     """
     seed = cfg.seed if seed is None else seed
     validate_scenario(cfg, filters)
-    check_out_dir(out_dir)
+    check_out_dir(out_dir, force)
+    with locked_out_dir(out_dir):
+        return _run_into(cfg, filters, out_dir, seed, progress, write_replays,
+                         run_record(cfg, overrides, command))
+
+
+def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
+              progress: ProgressFn | None, write_replays: bool,
+              record: dict[str, Any]) -> dict[str, Any]:
     t_start = time.perf_counter()
     summary: dict[str, Any] = {
         "scenario": cfg.scenario, "plant": cfg.plant, "f_limit_N": cfg.f_limit, "seed": seed,
         "barrier": cfg.filter.barrier, "gp_data": cfg.gp.data, "version": __version__,
-        "record": run_record(cfg, overrides, command), "filters": {},
+        "record": record, "filters": {},
     }
     trajs: dict[str, dict] = {}
     betas: dict[str, float] = {}
-    for name in filters:
-        if progress:
-            progress(f"{name}: running {cfg.sim.duration:g} s at {1.0 / cfg.sim.dt:g} Hz")
-        run: RunResult = run_filter(cfg, name, seed=seed, progress=progress)
-        entry = summarize(run, cfg.f_limit)
-        arrays = trajectory_arrays(run, cfg)
-        fdir = out_dir / name
-        write_trajectory(fdir / "trajectory.npz", arrays)
-        one = {name: arrays}
-        plot_force(one, cfg.f_limit, fdir / "force.png", f"{cfg.scenario}: {name}")
-        plot_margin(one, fdir / "margin.png", f"{cfg.scenario}: {name}")
-        if "beta" in entry:
-            betas[name] = float(entry["beta"])  # type: ignore[arg-type]
-            plot_gp(one, betas, fdir / "gp_posterior.png", f"{cfg.scenario}: {name}")
-        if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
-            from robot_safety.replay import write_replay
+    try:
+        for name in filters:
+            if progress:
+                progress(f"{name}: running {cfg.sim.duration:g} s at {1.0 / cfg.sim.dt:g} Hz")
+            run: RunResult = run_filter(cfg, name, seed=seed, progress=progress)
+            entry = summarize(run, cfg.f_limit)
+            arrays = trajectory_arrays(run, cfg)
+            fdir = out_dir / name
+            write_trajectory(fdir / "trajectory.npz", arrays)
+            one = {name: arrays}
+            plot_force(one, cfg.f_limit, fdir / "force.png", f"{cfg.scenario}: {name}")
+            plot_margin(one, fdir / "margin.png", f"{cfg.scenario}: {name}")
+            if "beta" in entry:
+                betas[name] = float(entry["beta"])  # type: ignore[arg-type]
+                plot_gp(one, betas, fdir / "gp_posterior.png", f"{cfg.scenario}: {name}")
+            if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
+                from robot_safety.replay import write_replay
 
-            write_replay({name: arrays}, fdir / "replay.html", fps=cfg.replay.fps,
-                         title=f"{cfg.scenario}: {name}")
-            entry["replay"] = f"{name}/replay.html"
-        summary["filters"][name] = entry
-        trajs[name] = arrays
-        write_json(out_dir / "summary.json", summary)
-        if progress:
-            progress(f"{name}: violations {entry['violations']}, min margin "
-                     f"{entry['min_margin_N']:.3f} N, episodes {entry['episodes']}")
-    if len(trajs) > 1:
-        plot_force(trajs, cfg.f_limit, out_dir / "compare_force.png", cfg.scenario)
-        plot_margin(trajs, out_dir / "compare_margin.png", cfg.scenario)
-        plot_gp(trajs, betas, out_dir / "compare_gp_posterior.png", cfg.scenario)
-        if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
-            from robot_safety.replay import write_replay
+                write_replay({name: arrays}, fdir / "replay.html", fps=cfg.replay.fps,
+                             title=f"{cfg.scenario}: {name}")
+                entry["replay"] = f"{name}/replay.html"
+            summary["filters"][name] = entry
+            trajs[name] = arrays
+            write_json(out_dir / "summary.json", summary)
+            if progress:
+                progress(f"{name}: violations {entry['violations']}, min margin "
+                         f"{entry['min_margin_N']:.3f} N, episodes {entry['episodes']}")
+        if len(trajs) > 1:
+            plot_force(trajs, cfg.f_limit, out_dir / "compare_force.png", cfg.scenario)
+            plot_margin(trajs, out_dir / "compare_margin.png", cfg.scenario)
+            plot_gp(trajs, betas, out_dir / "compare_gp_posterior.png", cfg.scenario)
+            if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
+                from robot_safety.replay import write_replay
 
-            write_replay(trajs, out_dir / "replay.html", fps=cfg.replay.fps, title=cfg.scenario)
-            summary["compare_replay"] = "replay.html"
+                write_replay(trajs, out_dir / "replay.html", fps=cfg.replay.fps,
+                             title=cfg.scenario)
+                summary["compare_replay"] = "replay.html"
+    except KeyboardInterrupt:
+        summary["interrupted"] = True
+        summary["record"]["duration_s"] = round(time.perf_counter() - t_start, 3)
+        summary["report"] = "report.html"
+        write_report(summary, out_dir)
         write_json(out_dir / "summary.json", summary)
+        raise
     summary["report"] = "report.html"
     summary["record"]["duration_s"] = round(time.perf_counter() - t_start, 3)
     write_report(summary, out_dir)

@@ -178,3 +178,56 @@ def test_scenario_name_cannot_leave_runs(tmp_path):
     cfg = load_config("paper_case1", ['scenario="../../../escaped"'])
     out = default_out_dir(cfg)
     assert out.parent.name == "runs" and ".." not in out.parts and "/" not in out.name
+
+
+def test_a_used_out_folder_is_refused_unless_forced(tmp_path):
+    out = tmp_path / "o"
+    args = ["run", "paper_case1", "--filter", "cbf", "--set", "sim.duration=0.1", "--out",
+            str(out)]
+    assert main(args) == 0
+    (out / "stale_filter").mkdir()
+    r = cli(*args)
+    assert r.returncode == 2 and "is not empty" in r.stderr and "--force" in r.stderr
+    assert main([*args, "--seed", "4", "--force"]) == 0
+    assert not (out / "stale_filter").exists()  # nothing of the earlier run is left to mix
+    assert json.loads((out / "summary.json").read_text())["seed"] == 4
+
+
+def test_a_second_writer_is_refused(tmp_path):
+    from robot_safety.config import load_config
+    from robot_safety.errors import InputError
+    from robot_safety.runner import locked_out_dir, run_scenario
+
+    out = tmp_path / "o"
+    with locked_out_dir(out):
+        with pytest.raises(InputError, match="being written by another run"):
+            run_scenario(load_config("paper_case1", ["sim.duration=0.1"]), ["cbf"], out)
+    assert not any(out.iterdir())  # the lock is gone with its holder
+
+
+def test_sigterm_keeps_the_finished_filters_and_says_interrupted(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "o"
+    p = subprocess.Popen([sys.executable, "-m", "robot_safety", "compare", "paper_case2",
+                          "--filters", "none,gpracbf", "--set", "sim.duration=3", "--out",
+                          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait until the first filter is written
+        try:
+            if "none" in json.loads((out / "summary.json").read_text())["filters"]:
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.05)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and "none" in summary["filters"]
+    assert "gpracbf" not in summary["filters"]
+    assert "INTERRUPTED" in (out / "report.html").read_text()
+    leftovers = [q.name for q in out.rglob(".*")]
+    assert leftovers == [], leftovers  # no temporary files, no lock
+    assert "Traceback" not in err

@@ -434,7 +434,8 @@ def _header_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str, 
                  ("git", format_value(record.get("git_commit")))]
     items = "".join(f"<div><dt>{_esc(k)}</dt><dd>{_esc(v)}</dd></div>" for k, v in meta)
     title = format_value(summary.get("scenario"))
-    return (f"<h1>Safety-filter comparison: {_esc(title)}</h1>\n"
+    kind = "comparison" if len(filters) > 1 else "run"
+    return (f"<h1>Safety-filter {kind}: {_esc(title)}</h1>\n"
             f"<p class=\"sub\">{len(filters)} filter{'s' if len(filters) != 1 else ''} "
             f"on the same scenario, metrics on the true contact force.</p>\n"
             f"<dl class=\"meta\">{items}</dl>\n")
@@ -598,9 +599,21 @@ def _episode_logs_html(filters: Mapping[str, Mapping[str, Any]]) -> str:
             "is used from the next.</p>\n" + "\n".join(sections) + "\n")
 
 
-def _plots_html(out_dir: Path) -> str:
+#: The plots of a single-filter run, in ``<filter>/``, with their captions.
+SINGLE_PLOTS = (
+    ("force.png", "True contact force with the desired force and the limit."),
+    ("margin.png", "True safety margin f_c − f_limit and the barrier value h the filter saw."),
+    ("gp_posterior.png", "GP residual posterior: mean ± β·σ over time, and over penetration."),
+)
+
+
+def _plots_html(out_dir: Path, filters: Mapping[str, Mapping[str, Any]]) -> str:
     figures = []
-    for file, caption in COMPARE_PLOTS:
+    plots = [(f, c) for f, c in COMPARE_PLOTS]
+    if len(filters) == 1:  # a single run: its own plots
+        name = next(iter(filters))
+        plots = [(f"{name}/{f}", c) for f, c in SINGLE_PLOTS]
+    for file, caption in plots:
         path = out_dir / file
         if not path.is_file():
             continue
@@ -609,7 +622,8 @@ def _plots_html(out_dir: Path) -> str:
                        f"<figcaption><b>{_esc(file)}</b> — {_esc(caption)}</figcaption></figure>")
     if not figures:
         return ""
-    return "<h2>Compare plots</h2>\n" + "\n".join(figures) + "\n"
+    heading = "Compare plots" if len(filters) > 1 else "Plots"
+    return f"<h2>{heading}</h2>\n" + "\n".join(figures) + "\n"
 
 
 def _files_html(out_dir: Path, filters: Mapping[str, Mapping[str, Any]]) -> str:
@@ -653,7 +667,7 @@ def render_report(summary: Mapping[str, Any], out_dir: Path) -> str:
         "the smallest constrained mean margin among the filters without violations. Infeasible "
         "in brackets: over all episodes.</p>\n",
         f"<p class=\"legend\">{LEGEND}</p>\n",
-        _plots_html(out_dir),
+        _plots_html(out_dir, filters),
         _episode_logs_html(filters),
         _files_html(out_dir, filters),
         f"<footer>robot_safety {_esc(format_value(summary.get('version')))} · generated from "

@@ -311,3 +311,14 @@ def test_a_violation_in_a_learning_episode_is_not_called_safe(tmp_path):
     write_report(summary, tmp_path)
     page = (tmp_path / "report.html").read_text()
     assert "violated while learning" in page and "up to 0.400 N" in page
+
+
+def test_single_run_report_is_a_run_with_its_own_plots(tmp_path):
+    from robot_safety.cli import main
+
+    out = tmp_path / "one"
+    assert main(["run", "paper_case1", "--filter", "cbf", "--set", "sim.duration=0.3",
+                 "--out", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    assert "Safety-filter run: paper_case1" in page and "comparison" not in page.split("</h1>")[0]
+    assert page.count("<img src=\"data:image/png;base64,") == 2  # force and margin (no GP)

@@ -278,6 +278,8 @@ class ReplayConfig:
 
     fps: float = _f(50.0, doc="playback frame rate [1/s]", gt=0.0, le=1000.0)
     enabled: bool = _f(True, doc="write replay.html on the arm")
+    per_filter: bool = _f(False, doc="compare: also write each filter's own replay (a run "
+                          "always writes its one); the combined replay holds every filter")
 
 
 @dataclass(frozen=True)

@@ -199,7 +199,8 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
             if "beta" in entry:
                 betas[name] = float(entry["beta"])  # type: ignore[arg-type]
                 plot_gp(one, betas, fdir / "gp_posterior.png", f"{cfg.scenario}: {name}")
-            if write_replays and cfg.plant == "panda" and cfg.replay.enabled:
+            if (write_replays and cfg.plant == "panda" and cfg.replay.enabled
+                    and (len(filters) == 1 or cfg.replay.per_filter)):
                 from robot_safety.replay import write_replay
 
                 write_replay({name: arrays}, fdir / "replay.html", fps=cfg.replay.fps,

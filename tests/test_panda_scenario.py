@@ -36,8 +36,10 @@ def test_summary_contract_and_arm_trajectories(panda2):
         assert tr["p_tcp"].shape == (n, 3) and tr["normal"].shape == (3,)
         assert e["violations"] == int(np.sum(tr["f_true"] < -8.0))
         assert np.all(np.isfinite(tr["u_safe"])) and np.all(np.isfinite(tr["tau"]))
-        assert (out / name / "replay.html").stat().st_size > 1_000_000
-    assert (out / "replay.html").exists() and (out / "report.html").exists()
+        assert not (out / name / "replay.html").exists()  # per filter only on request
+    assert (out / "replay.html").stat().st_size > 1_000_000 and (out / "report.html").exists()
+    # the folder stays light: one page with the meshes, no copies per filter
+    assert sum(f.stat().st_size for f in out.rglob("*") if f.is_file()) < 30e6
 
 
 def test_panda_case2_nominal_violates_certified_filters_never_do(panda2):

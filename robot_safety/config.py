@@ -273,6 +273,26 @@ class PandaConfig:
 
 
 @dataclass(frozen=True)
+class FaultsConfig:
+    """Injected sensor and actuator faults (all off by default) and the sensor guard's limit."""
+
+    force_nan_rate: float = _f(0.0, doc="probability per sample that the force reads NaN",
+                               ge=0.0, le=1.0)
+    force_spike_rate: float = _f(0.0, doc="probability per sample of a force spike", ge=0.0,
+                                 le=1.0)
+    force_spike_N: float = _f(20.0, doc="size of a force spike (random sign) [N]", ge=0.0,
+                              le=1e4)
+    force_bias_N: float = _f(0.0, doc="constant bias of the force sensor [N]", ge=-100.0,
+                             le=100.0)
+    joint_nan_rate: float = _f(0.0, doc="probability per sample that the joint encoders (point "
+                               "mass: the penetration sensor) read NaN", ge=0.0, le=1.0)
+    torque_scale: float = _f(1.0, doc="actuator gain: applied = torque_scale x commanded "
+                             "(point mass: the force)", gt=0.0, le=2.0)
+    max_force_jump_N: float = _f(5.0, doc="sensor guard: a force sample that jumps further "
+                                 "from the last accepted one is rejected [N]", gt=0.0)
+
+
+@dataclass(frozen=True)
 class ReplayConfig:
     """Meshcat replay export."""
 
@@ -303,6 +323,7 @@ class ScenarioConfig:
     gp: GPConfig = field(default_factory=GPConfig)
     learning: LearningConfig = field(default_factory=LearningConfig)
     force_bound: ForceBoundConfig = field(default_factory=ForceBoundConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
 
 

@@ -171,7 +171,7 @@ def test_static_press_settles_at_commanded_force(law: str) -> None:
     assert state.x == pytest.approx((u / true["k"]) ** (1.0 / true["n"]), rel=1e-4)
     assert abs(state.xdot) < 1e-6
     assert plant.counters() == {"torque_saturated_steps": 0, "velocity_limit_steps": 0,
-                                "position_limit_steps": 0}
+                                "position_limit_steps": 0, "sensor_faults": 0}
 
 
 # ----------------------------------------------------------------------------- 4. model error

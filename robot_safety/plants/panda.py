@@ -14,6 +14,7 @@ import pinocchio as pin
 from robot_safety.config import ModelErrorConfig, ScenarioConfig
 from robot_safety.contact import check_integrable, make_contact_law
 from robot_safety.errors import ConfigError, ScenarioError
+from robot_safety.faults import SensorFaults
 from robot_safety.plants.base import AxisPlant, AxisState
 from robot_safety.robot import load_panda_arm
 
@@ -131,6 +132,7 @@ class PandaPlant(AxisPlant):
         self._data_hat = self._model_hat.createData()
 
         self._law = make_contact_law(cfg.contact.true)
+        self._faults = SensorFaults(cfg.faults)
         self._substeps = pc.substeps
         self._dt_sub = self.dt / pc.substeps  # [s]
         self.force_noise_std = err.force_noise_std  # [N]
@@ -200,6 +202,8 @@ class PandaPlant(AxisPlant):
             rng: generator of every measurement noise sample of the episode.
         """
         self._rng = rng
+        self._faults.reset(rng)
+        self._q_m, self._v_m = self._q0.copy(), np.zeros(self._nv)
         self._q = self._q0.copy()
         self._v = np.zeros(self._nv)
         self._tau = np.zeros(self._nv)
@@ -228,6 +232,8 @@ class PandaPlant(AxisPlant):
         if np.any(np.abs(tau) > tau_max):
             self._saturated_steps += 1
             tau = np.clip(tau, -tau_max, tau_max)
+        if self._faults.torque_scale != 1.0:  # an actuator gain error the controller ignores
+            tau = tau * self._faults.torque_scale
         self._tau = tau
         model, data, h = self._model, self._data, self._dt_sub
         for _ in range(self._substeps):
@@ -265,7 +271,8 @@ class PandaPlant(AxisPlant):
         """Count steps with any torque clipped, any ``|v|`` over its limit, any joint on a stop."""
         return {"torque_saturated_steps": self._saturated_steps,
                 "velocity_limit_steps": self._velocity_steps,
-                "position_limit_steps": self._position_limit_steps}
+                "position_limit_steps": self._position_limit_steps,
+                "sensor_faults": self._faults.count}
 
     def _end_stops(self) -> bool:
         """Mechanical end stops; returns whether any joint is on a stop.
@@ -355,7 +362,11 @@ class PandaPlant(AxisPlant):
         noise = self._noise_std * self._rng.standard_normal(2 * nv + 1)
         q_m = self._q + noise[:nv]
         v_m = self._v + noise[nv:2 * nv]
-        self._f_meas = self._f_c + float(noise[2 * nv])
+        faults = self._faults
+        if faults.injects and faults.joint_dropout():  # the encoders drop out: hold
+            faults.reject()
+            q_m, v_m = self._q_m, self._v_m
+        self._f_meas = faults.guard_force(faults.corrupt_force(self._f_c + float(noise[2 * nv])))
         model, data, fid = self._model_hat, self._data_hat, self._fid
         pin.forwardKinematics(model, data, q_m, v_m, self._zeros_nv)  # a = drift (qdd = 0)
         pin.computeJointJacobians(model, data)

@@ -6,6 +6,7 @@ import numpy as np
 
 from robot_safety.config import ScenarioConfig
 from robot_safety.contact import check_integrable, make_contact_law
+from robot_safety.faults import SensorFaults
 from robot_safety.plants.base import AxisPlant, AxisState
 
 
@@ -30,6 +31,7 @@ class PointMassPlant(AxisPlant):
         self.force_noise_std = pm.force_noise_std
         self.axis_noise_std = (pm.position_noise_std, pm.velocity_noise_std)
         self._rng = np.random.default_rng(0)
+        self._faults = SensorFaults(cfg.faults)
         self._x, self._xdot = self._x0, self._xdot0
         self._meas = AxisState(0.0, 0.0, 0.0)
         self._u = 0.0
@@ -37,7 +39,9 @@ class PointMassPlant(AxisPlant):
     def reset(self, rng: np.random.Generator) -> None:
         """Start state, fresh noise stream."""
         self._rng = rng
+        self._faults.reset(rng)
         self._x, self._xdot = self._x0, self._xdot0
+        self._meas = AxisState(self._x0, self._xdot0, 0.0)
         self._u = 0.0
         self._measure()
 
@@ -45,7 +49,13 @@ class PointMassPlant(AxisPlant):
         sx, sv, sf = self._noise
         f = self._law.force(self._x, self._xdot)
         n = self._rng.standard_normal(3)
-        self._meas = AxisState(self._x + sx * n[0], self._xdot + sv * n[1], f + sf * n[2])
+        faults = self._faults
+        x_m, v_m = self._x + sx * n[0], self._xdot + sv * n[1]
+        if faults.injects and faults.joint_dropout():  # the penetration sensor drops out
+            faults.reject()
+            x_m, v_m = self._meas.x, self._meas.xdot
+        f_m = faults.guard_force(faults.corrupt_force(f + sf * n[2]))
+        self._meas = AxisState(x_m, v_m, f_m)
 
     def measured(self) -> AxisState:
         """Noisy penetration, rate and force."""
@@ -55,8 +65,13 @@ class PointMassPlant(AxisPlant):
         """TRUE penetration, rate and force."""
         return AxisState(self._x, self._xdot, self._law.force(self._x, self._xdot))
 
+    def counters(self) -> dict[str, int]:
+        """Rejected sensor readings of the episode."""
+        return {"sensor_faults": self._faults.count}
+
     def step(self, u: float) -> None:
-        """Apply ``u`` [N] for one control period."""
+        """Apply ``u`` [N] for one control period (times ``faults.torque_scale``)."""
+        u = u * self._faults.torque_scale
         self._u = u
         h = self.dt / self._substeps
         x, xdot = self._x, self._xdot

@@ -1,0 +1,88 @@
+"""Sensor and actuator faults: injected on request (``faults.*``), and the guard that rejects them.
+
+A fault-free configuration (the default) draws nothing and changes nothing. With faults on,
+the measured force can be non-finite (``force_nan_rate``, per sample), spike by
+``force_spike_N`` (``force_spike_rate``) or carry a constant ``force_bias_N``; the joint
+encoders (the penetration sensor on the point mass) can read non-finite (``joint_nan_rate``);
+the actuator can deliver ``torque_scale`` times what is commanded.
+
+The guard sits where the controller reads its sensors: a non-finite reading, or a force that
+jumps by more than ``faults.max_force_jump_N`` from the last accepted sample, is rejected and
+the last accepted value is held (counted in ``sensor_faults``). A jump that persists for
+``PERSISTENT_SAMPLES`` samples is a real change, not a spike, and is accepted. A bias cannot be
+told from the surface and passes: the guarantee of the certified barrier assumes an unbiased
+force sensor (docs/method.md §10).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from robot_safety.config import FaultsConfig
+
+#: Consecutive out-of-range force samples after which the new level is accepted.
+PERSISTENT_SAMPLES: int = 3
+
+
+class SensorFaults:
+    """Fault injection and the sensor guard of one plant.
+
+    Args:
+        cfg: the ``faults`` section.
+    """
+
+    def __init__(self, cfg: FaultsConfig) -> None:
+        self.cfg = cfg
+        self.injects = (cfg.force_nan_rate > 0.0 or cfg.force_spike_rate > 0.0
+                        or cfg.force_bias_N != 0.0 or cfg.joint_nan_rate > 0.0)
+        self.torque_scale = cfg.torque_scale
+        self._rng = np.random.default_rng(0)
+        self.count = 0
+        self._last_force: float | None = None
+        self._pending = 0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """New episode: ``rng`` draws the faults (only when some are configured)."""
+        self._rng = rng
+        self.count = 0
+        self._last_force = None
+        self._pending = 0
+
+    # -- injection ------------------------------------------------------------------------
+    def corrupt_force(self, f: float) -> float:
+        """The force sensor's reading of ``f`` [N] under the configured faults."""
+        if not self.injects:
+            return f
+        c = self.cfg
+        f += c.force_bias_N
+        if c.force_nan_rate and self._rng.random() < c.force_nan_rate:
+            return math.nan
+        if c.force_spike_rate and self._rng.random() < c.force_spike_rate:
+            f += c.force_spike_N * (1.0 if self._rng.random() < 0.5 else -1.0)
+        return f
+
+    def joint_dropout(self) -> bool:
+        """Whether the position sensor reads non-finite at this sample."""
+        return bool(self.cfg.joint_nan_rate and self._rng.random() < self.cfg.joint_nan_rate)
+
+    # -- the guard ------------------------------------------------------------------------
+    def guard_force(self, f: float) -> float:
+        """The force to use: ``f``, or the last accepted one if ``f`` is rejected (counted)."""
+        last = self._last_force
+        jump = last is not None and abs(f - last) > self.cfg.max_force_jump_N
+        if math.isfinite(f) and jump:
+            self._pending += 1
+            if self._pending >= PERSISTENT_SAMPLES:  # a persistent level: a real change
+                jump = False
+        if not math.isfinite(f) or jump:
+            self.count += 1
+            return last if last is not None else 0.0
+        self._pending = 0
+        self._last_force = f
+        return f
+
+    def reject(self) -> None:
+        """Count a rejected reading of another sensor (the caller holds its last value)."""
+        self.count += 1

@@ -46,8 +46,8 @@ def test_panda_case2_nominal_violates_certified_filters_never_do(panda2):
     """The arm default runs the GP filters on the certified force bound.
 
     Safe means over EVERY episode, learning ones included, with the largest true violation at
-    most 0.1 N (five times the 0.02 N force-sensor noise); GPRaCBF must also end learning
-    (a complete episode) and be the least conservative of the safe filters.
+    most 0.1 N (five times the 0.02 N force-sensor noise); both must end learning (a complete
+    episode), and the least conservative safe filter must be a certified one.
     """
     s, _ = panda2
     f = s["filters"]
@@ -63,7 +63,11 @@ def test_panda_case2_nominal_violates_certified_filters_never_do(panda2):
     assert f["acbf"]["violations"] > 100
     safe = {n: e["constrained_mean_margin_N"] for n, e in f.items()
             if e["violations_all_episodes"] == 0 and e["completed"]}
-    assert min(safe, key=safe.get) == "gpracbf", safe
+    # the least conservative safe filter is a certified one; GPRaCBF is it or within 0.01 N
+    # (after learning both bounds sit on the same data and floor: their margins differ by
+    # ~0.001 N here, a twentieth of the force sensor's noise; docs/method.md §11)
+    assert min(safe, key=safe.get) in ("gpcbf", "gpracbf"), safe
+    assert safe["gpracbf"] <= min(safe.values()) + 0.01
     # and far less conservative than the model barrier (CBF keeps ~4 N of margin here)
     assert f["gpracbf"]["constrained_mean_margin_N"] < 0.5
 

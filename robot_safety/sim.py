@@ -22,7 +22,7 @@ import numpy as np
 from robot_safety.config import ScenarioConfig
 from robot_safety.filters import FilterOutput, SafetyFilter, StepRecord, make_filter
 from robot_safety.nominal import NominalForceController
-from robot_safety.plants.base import MAX_ABS_PENETRATION, MAX_ABS_RATE, AxisPlant, AxisState
+from robot_safety.plants.base import AxisPlant, AxisState, axis_problem
 from robot_safety.profiles import ForceProfile
 
 log = logging.getLogger(__name__)
@@ -136,14 +136,7 @@ MAX_ABS_MEASURED_FORCE: float = 1e6
 
 def _implausible(meas: AxisState) -> str | None:
     """Which measured signal is non-finite or beyond any physical reading, or None."""
-    for name, value, bound in (("measured penetration", meas.x, MAX_ABS_PENETRATION),
-                               ("measured rate", meas.xdot, MAX_ABS_RATE),
-                               ("measured force", meas.f, MAX_ABS_MEASURED_FORCE)):
-        if not math.isfinite(value):
-            return f"{name} is non-finite ({value})"
-        if abs(value) > bound:
-            return f"{name} = {value:.3g} is beyond {bound:g} (diverging)"
-    return None
+    return axis_problem(meas, "measured ", MAX_ABS_MEASURED_FORCE)
 
 
 def _nonfinite(u_nom: float, u: float) -> str | None:

@@ -333,15 +333,8 @@ class ForceBoundFilter(SafetyFilter):
         S_mean = (csum_s[starts + W + 1] - csum_s[starts] - 0.5 * (S[starts] + S[starts + W])) / W
         a_meas = (S[starts + W, 1] - S[starts, 1]) / (W * dt)
         z = a_meas - y_mean
-        chosen: list[int] = []
-        for _ in range(min(cfg.points_per_episode, room, len(starts))):
-            _, sd = self.accel_gp.predict_batch(S_mean, U_mean)
-            sd[chosen] = -1.0
-            j = int(np.argmax(sd))
-            if sd[j] <= 0.0:
-                break
-            chosen.append(j)
-            self.accel_gp.append(S_mean[j], float(U_mean[j]), float(z[j]))
+        chosen = self.accel_gp.greedy_append(S_mean, U_mean, z, min(cfg.points_per_episode,
+                                                                     room))
         if cfg.fit_amplitude and chosen:
             self.accel_gp.fit_amplitudes(self.accel_amplitudes, ACCEL_AMPLITUDE_FACTORS)
         return len(chosen)

@@ -152,15 +152,8 @@ class GPResidual:
         T = np.full(len(starts), W * dt)
         z = self.targets(S, U, dphi, df, T, theta_ref, fbar)
         eps = rng.normal(0.0, self.cfg.noise_std, len(starts)) if oracle else np.zeros(len(starts))
-        chosen: list[int] = []
-        for _ in range(min(self.learning.points_per_episode, room, len(starts))):
-            _, sd = self.gp.predict_batch(S, U)
-            sd[chosen] = -1.0
-            j = int(np.argmax(sd))
-            if sd[j] <= 0.0:
-                break
-            chosen.append(j)
-            self.gp.append(S[j], float(U[j]), float(z[j] + eps[j]))
+        chosen = self.gp.greedy_append(S, U, z + eps, min(self.learning.points_per_episode,
+                                                           room))
         self._S = np.vstack([self._S, S[chosen]])
         self._U = np.append(self._U, U[chosen])
         self._dphi = np.vstack([self._dphi, dphi[chosen]])

@@ -43,6 +43,14 @@ class GPPrediction:
         return float(np.linalg.norm(self.chol @ np.array([1.0, u])))
 
 
+def gaussian_log_likelihood(Z: np.ndarray, alpha: np.ndarray, L: np.ndarray) -> float:
+    """``log N(Z; 0, K)`` from ``alpha = K^-1 Z`` and the lower Cholesky factor ``L`` of ``K``."""
+    n = len(Z)
+    if n == 0:
+        return 0.0
+    return float(-0.5 * Z @ alpha - np.sum(np.log(np.diag(L))) - 0.5 * n * math.log(2.0 * math.pi))
+
+
 def theorem_beta(rkhs_bound: float, info_gain: float, n_points: int, delta: float) -> float:
     """Theorem 3.2: ``beta = (2 B^2 + 300 gamma_{N+1} ln^3((N+1)/delta))^0.5``."""
     return math.sqrt(2.0 * rkhs_bound**2
@@ -232,11 +240,25 @@ class ADPGaussianProcess:
 
     def log_marginal_likelihood(self) -> float:
         """``log p(z | X, U)`` of the current data and hyper-parameters."""
-        n = self.n_points
-        if n == 0:
-            return 0.0
-        return float(-0.5 * self.Z @ self._alpha - np.sum(np.log(np.diag(self._L)))
-                     - 0.5 * n * math.log(2.0 * math.pi))
+        return gaussian_log_likelihood(self.Z, self._alpha, self._L)
+
+    def greedy_append(self, S: np.ndarray, U: np.ndarray, Z: np.ndarray, budget: int,
+                      ) -> list[int]:
+        """Add up to ``budget`` of the candidates ``(S, U, Z)``, each of largest posterior std.
+
+        Greedy maximum-variance design: a candidate is appended (one Cholesky row) before the
+        next is ranked, so each pick sees the earlier ones. Returns the chosen indices.
+        """
+        chosen: list[int] = []
+        for _ in range(min(budget, len(Z))):
+            _, sd = self.predict_batch(S, U)
+            sd[chosen] = -1.0
+            j = int(np.argmax(sd))
+            if sd[j] <= 0.0:
+                break
+            chosen.append(j)
+            self.append(S[j], float(U[j]), float(Z[j]))
+        return chosen
 
     def fit_amplitudes(self, base: tuple[float, float],
                        factors: np.ndarray | None = None) -> tuple[float, float]:

@@ -28,7 +28,7 @@ import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 
 from robot_safety.gp.kernels import se_correlation
-from robot_safety.gp.model import robust_cholesky
+from robot_safety.gp.model import gaussian_log_likelihood, robust_cholesky
 
 
 def box_least_squares(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -278,19 +278,7 @@ class VaryingCoefficientGP:
     # -- hyper-parameter fitting ----------------------------------------------------------
     def log_marginal_likelihood(self) -> float:
         """``log p(z | S)`` of the current data and hyper-parameters."""
-        n = self.n_points
-        if n == 0:
-            return 0.0
-        return float(-0.5 * self.Z @ self._alpha - np.sum(np.log(np.diag(self._L)))
-                     - 0.5 * n * math.log(2.0 * math.pi))
-
-    def set_length_scales(self, length_scales: np.ndarray) -> None:
-        """Set the SE length scales and refactor the data, if any."""
-        ls = np.asarray(length_scales, dtype=float).reshape(2)
-        if np.any(~(ls > 0.0)):
-            raise ValueError(f"length scales must be positive, got {ls}")
-        self.length_scales = ls
-        self._refactor()
+        return gaussian_log_likelihood(self.Z, self._alpha, self._L)
 
     def fit(self, F: np.ndarray, base_amplitudes: tuple[float, float],
             base_length_scales: np.ndarray, grid: FitGrid, theta: np.ndarray,

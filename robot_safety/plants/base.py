@@ -34,6 +34,24 @@ class AxisState:
     f: float
 
 
+def axis_problem(s: AxisState, prefix: str, max_force: float = math.inf) -> str | None:
+    """Which of ``s``'s signals is non-finite or beyond a physical value, or None.
+
+    Args:
+        s: an axis state (true or measured).
+        prefix: word before each signal's name in the message (e.g. ``"measured "``).
+        max_force: largest plausible |force| [N].
+    """
+    for name, value, bound in (("penetration x", s.x, MAX_ABS_PENETRATION),
+                               ("penetration rate xdot", s.xdot, MAX_ABS_RATE),
+                               ("contact force f_c", s.f, max_force)):
+        if not math.isfinite(value):
+            return f"{prefix}{name} is non-finite ({value})"
+        if abs(value) > bound:
+            return f"{prefix}{name} = {value:.3g} is beyond {bound:g} (diverging)"
+    return None
+
+
 class AxisPlant(ABC):
     """A plant driven along the contact normal by a commanded force ``u`` [N].
 
@@ -73,15 +91,7 @@ class AxisPlant(ABC):
         The axis state must be finite, the penetration within 100 m and its rate within 10 m/s
         (a contact scenario leaves those only when the simulation has blown up).
         """
-        s = self.true_state()
-        for name, value, bound in (("penetration x", s.x, MAX_ABS_PENETRATION),
-                                   ("penetration rate xdot", s.xdot, MAX_ABS_RATE),
-                                   ("contact force f_c", s.f, math.inf)):
-            if not math.isfinite(value):
-                return f"{name} is non-finite ({value})"
-            if abs(value) > bound:
-                return f"{name} = {value:.3g} is beyond {bound:g} (diverging)"
-        return None
+        return axis_problem(self.true_state(), "")
 
     def measurement_fault(self) -> str | None:
         """What makes the current measurement beyond any physical reading, or None.

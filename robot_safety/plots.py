@@ -93,6 +93,7 @@ def plot_gp(trajs: dict[str, dict[str, np.ndarray]], betas: dict[str, float], pa
                              alpha=0.25)
             ax2.plot(x_mm, m2, color=COLORS.get(name), lw=1.2, label=f"{name}, at rest")
             ax2.set_xlabel("penetration x [mm]")
+            ax2.set_ylabel(ax.get_ylabel())
             ax2.grid(alpha=0.3)
             ax2.legend(fontsize=8)
     axes[0, 0].set_title(title or "GP posterior of the barrier residual along the run")

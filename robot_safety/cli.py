@@ -10,12 +10,13 @@ import logging
 import os
 import signal
 import sys
+import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
 
 from robot_safety import __version__
-from robot_safety.config import FILTER_NAMES, bundled_configs, check_filter_name, load_config
+from robot_safety.config import FILTER_DESCRIPTIONS, FILTER_NAMES, bundled_configs, check_filter_name, load_config
 from robot_safety.errors import ConfigError, RobotSafetyError
 
 DEFAULT_CONFIG = "panda_case2"
@@ -117,8 +118,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_T_START = time.perf_counter()
+
+
 def _progress(line: str) -> None:
-    print(f"  {line}", file=sys.stderr, flush=True)
+    print(f"  [{time.perf_counter() - _T_START:7.1f} s] {line}", file=sys.stderr, flush=True)
 
 
 def _cmd_list() -> int:
@@ -128,7 +132,7 @@ def _cmd_list() -> int:
         print(f"  {name:<14} {first}")
     print("filters:")
     for name in FILTER_NAMES:
-        print(f"  {name}")
+        print(f"  {name:<8} {FILTER_DESCRIPTIONS[name]}")
     return 0
 
 

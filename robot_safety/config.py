@@ -21,6 +21,18 @@ from robot_safety.errors import ConfigError, did_you_mean
 
 FILTER_NAMES: tuple[str, ...] = ("none", "cbf", "acbf", "racbf", "gpcbf", "gpracbf")
 
+#: One line per filter, for ``robot-safety list``.
+FILTER_DESCRIPTIONS: dict[str, str] = {
+    "none": "the nominal force controller, unfiltered",
+    "cbf": "CBF-QP on the model force, fixed model (eq. 3)",
+    "acbf": "adaptive CBF (Taylor & Ames), model adapted by (26)",
+    "racbf": "robust adaptive CBF (Lopez et al.): tightened set (9)",
+    "gpcbf": "CBF + GP (Castaneda et al.), SOCP; with filter.barrier=force_bound: certified "
+             "bound on the true force, trend fixed",
+    "gpracbf": "the paper's GPRaCBF, SOCP; with filter.barrier=force_bound: certified bound on "
+               "the true force, trend adapted within Theta",
+}
+
 #: Most control steps one episode may take (an hour at 1 kHz).
 MAX_STEPS: int = 3_600_000
 

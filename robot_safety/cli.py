@@ -16,7 +16,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 from robot_safety import __version__
-from robot_safety.config import FILTER_DESCRIPTIONS, FILTER_NAMES, bundled_configs, check_filter_name, load_config
+from robot_safety.config import (
+    FILTER_DESCRIPTIONS,
+    FILTER_NAMES,
+    bundled_configs,
+    check_filter_name,
+    load_config,
+)
 from robot_safety.errors import ConfigError, RobotSafetyError
 
 DEFAULT_CONFIG = "panda_case2"

@@ -8,8 +8,10 @@ the actuator can deliver ``torque_scale`` times what is commanded.
 
 The guard sits where the controller reads its sensors: a non-finite reading, or a force that
 jumps by more than ``faults.max_force_jump_N`` from the last accepted sample, is rejected and
-the last accepted value is held (counted in ``sensor_faults``). A jump that persists for
-``PERSISTENT_SAMPLES`` samples is a real change, not a spike, and is accepted. A bias cannot be
+the last accepted value is held (counted in ``sensor_faults``; the first sample of an episode
+is judged against 0 N, since every run starts out of contact). A jump that persists for
+``PERSISTENT_SAMPLES`` consecutive samples that agree with each other is a real change, not a
+spike, and is accepted. A bias cannot be
 told from the surface and passes: the guarantee of the certified barrier assumes an unbiased
 force sensor (docs/method.md §10).
 """
@@ -23,7 +25,7 @@ import numpy as np
 from robot_safety.config import FaultsConfig
 
 #: Consecutive out-of-range force samples after which the new level is accepted.
-PERSISTENT_SAMPLES: int = 3
+PERSISTENT_SAMPLES: int = 5
 
 
 class SensorFaults:
@@ -42,6 +44,7 @@ class SensorFaults:
         self.count = 0
         self._last_force: float | None = None
         self._pending = 0
+        self._pending_level = 0.0
 
     def reset(self, rng: np.random.Generator) -> None:
         """New episode: ``rng`` draws the faults (only when some are configured)."""
@@ -49,6 +52,7 @@ class SensorFaults:
         self.count = 0
         self._last_force = None
         self._pending = 0
+        self._pending_level = 0.0
 
     # -- injection ------------------------------------------------------------------------
     def corrupt_force(self, f: float) -> float:
@@ -71,10 +75,17 @@ class SensorFaults:
     def guard_force(self, f: float) -> float:
         """The force to use: ``f``, or the last accepted one if ``f`` is rejected (counted)."""
         last = self._last_force
-        jump = last is not None and abs(f - last) > self.cfg.max_force_jump_N
+        limit = self.cfg.max_force_jump_N
+        # the first sample is judged against 0 N: every run starts out of contact
+        jump = abs(f - (0.0 if last is None else last)) > limit
         if math.isfinite(f) and jump:
-            self._pending += 1
-            if self._pending >= PERSISTENT_SAMPLES:  # a persistent level: a real change
+            # a new level counts as real once PERSISTENT_SAMPLES consecutive samples agree on
+            # it; spikes of random sign or size do not
+            if self._pending and abs(f - self._pending_level) <= limit:
+                self._pending += 1
+            else:
+                self._pending, self._pending_level = 1, f
+            if self._pending >= PERSISTENT_SAMPLES:
                 jump = False
         if not math.isfinite(f) or jump:
             self.count += 1

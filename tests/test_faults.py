@@ -27,9 +27,11 @@ def test_guard_rejects_nan_and_spikes_holds_and_accepts_a_persistent_step():
     assert g.guard_force(float("nan")) == -3.0  # held
     assert g.guard_force(-23.0) == -3.0  # a 20 N spike: held
     assert g.guard_force(-3.1) == -3.1
-    # a real step of 6 N that stays: rejected twice, then accepted
-    assert [g.guard_force(-9.1) for _ in range(3)] == [-3.1, -3.1, -9.1]
-    assert g.count == 4
+    # spikes of alternating sign never make a level, however many in a row
+    assert [g.guard_force(v) for v in (-23.1, 16.9, -23.1, 16.9)] == [-3.1] * 4
+    # a real step of 6 N that stays: rejected four times, then accepted
+    assert [g.guard_force(-9.1) for _ in range(5)] == [-3.1] * 4 + [-9.1]
+    assert g.count == 10
 
 
 def test_injection_rates(rng):

@@ -300,8 +300,9 @@ class FaultsConfig:
                                "mass: the penetration sensor) read NaN", ge=0.0, le=1.0)
     torque_scale: float = _f(1.0, doc="actuator gain: applied = torque_scale x commanded "
                              "(point mass: the force)", gt=0.0, le=2.0)
-    max_force_jump_N: float = _f(5.0, doc="sensor guard: a force sample that jumps further "
-                                 "from the last accepted one is rejected [N]", gt=0.0)
+    max_force_jump_N: float = _f(0.0, doc="sensor guard: a force sample that jumps further "
+                                 "from the last accepted one is rejected [N]; 0: no spike test "
+                                 "(non-finite readings are always rejected)", ge=0.0)
 
 
 @dataclass(frozen=True)

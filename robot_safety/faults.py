@@ -9,7 +9,10 @@ the actuator can deliver ``torque_scale`` times what is commanded.
 The guard sits where the controller reads its sensors: a non-finite reading, or a force that
 jumps by more than ``faults.max_force_jump_N`` from the last accepted sample, is rejected and
 the last accepted value is held (counted in ``sensor_faults``; the first sample of an episode
-is judged against 0 N, since every run starts out of contact). A jump that persists for
+is judged against 0 N, since every run starts out of contact). The spike test is on when
+``faults.max_force_jump_N`` is set (> 0); non-finite readings are always rejected. A sensor
+whose readings are rejected ``MAX_HELD_SAMPLES`` times in a row has failed, and the run ends as
+not valid rather than holding a stale value. A jump that persists for
 ``PERSISTENT_SAMPLES`` consecutive samples that agree with each other is a real change, not a
 spike, and is accepted. A bias cannot be
 told from the surface and passes: the guarantee of the certified barrier assumes an unbiased
@@ -27,6 +30,9 @@ from robot_safety.config import FaultsConfig
 #: Consecutive out-of-range force samples after which the new level is accepted.
 PERSISTENT_SAMPLES: int = 5
 
+#: Consecutive rejected readings after which a sensor counts as failed (the run is not valid).
+MAX_HELD_SAMPLES: int = 50
+
 
 class SensorFaults:
     """Fault injection and the sensor guard of one plant.
@@ -42,6 +48,7 @@ class SensorFaults:
         self.torque_scale = cfg.torque_scale
         self._rng = np.random.default_rng(0)
         self.count = 0
+        self.consecutive = 0
         self._last_force: float | None = None
         self._pending = 0
         self._pending_level = 0.0
@@ -50,6 +57,7 @@ class SensorFaults:
         """New episode: ``rng`` draws the faults (only when some are configured)."""
         self._rng = rng
         self.count = 0
+        self.consecutive = 0
         self._last_force = None
         self._pending = 0
         self._pending_level = 0.0
@@ -77,7 +85,7 @@ class SensorFaults:
         last = self._last_force
         limit = self.cfg.max_force_jump_N
         # the first sample is judged against 0 N: every run starts out of contact
-        jump = abs(f - (0.0 if last is None else last)) > limit
+        jump = limit > 0.0 and abs(f - (0.0 if last is None else last)) > limit
         if math.isfinite(f) and jump:
             # a new level counts as real once PERSISTENT_SAMPLES consecutive samples agree on
             # it; spikes of random sign or size do not
@@ -88,12 +96,21 @@ class SensorFaults:
             if self._pending >= PERSISTENT_SAMPLES:
                 jump = False
         if not math.isfinite(f) or jump:
-            self.count += 1
+            self.reject()
             return last if last is not None else 0.0
         self._pending = 0
+        self.consecutive = 0
         self._last_force = f
         return f
 
     def reject(self) -> None:
-        """Count a rejected reading of another sensor (the caller holds its last value)."""
+        """Count a rejected reading (the caller holds its last value)."""
         self.count += 1
+        self.consecutive += 1
+
+    def failure(self) -> str | None:
+        """Why the sensors count as failed, or None."""
+        if self.consecutive >= MAX_HELD_SAMPLES:
+            return (f"{self.consecutive} consecutive sensor readings rejected (non-finite or "
+                    f"implausible): a failed sensor")
+        return None

@@ -19,7 +19,7 @@ from typing import Any
 
 from robot_safety import __version__
 from robot_safety.config import ScenarioConfig
-from robot_safety.errors import InputError
+from robot_safety.errors import InputError, ScenarioError
 from robot_safety.filters import make_filter
 from robot_safety.metrics import summarize
 from robot_safety.output import trajectory_arrays, write_json, write_trajectory
@@ -39,6 +39,11 @@ def validate_scenario(cfg: ScenarioConfig, filters: list[str]) -> None:
         ConfigError, ScenarioError: the scenario cannot run.
     """
     plant = make_plant(cfg)
+    start = plant.true_state()
+    if start.f < cfg.f_limit:
+        raise ScenarioError(f"the start state is already past the limit: f_c = {start.f:.4g} N < "
+                            f"f_limit = {cfg.f_limit:g} N at penetration {start.x:.4g} m (check "
+                            f"the initial state, e.g. point_mass.x0, or panda.plane)")
     for name in filters:
         make_filter(name, cfg, plant.mass, plant.axis_noise_std)
 

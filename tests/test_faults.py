@@ -49,6 +49,15 @@ def test_injection_rates(rng):
     np.testing.assert_allclose(out[~nan][~spikes], -4.7)  # the bias
 
 
+def test_a_sensor_that_keeps_failing_ends_the_run_as_not_valid(tmp_path):
+    from robot_safety.sim import run_filter
+
+    cfg = load_config("paper_case1", ["faults.force_nan_rate=1.0", "sim.duration=1"])
+    run = run_filter(cfg, "cbf")
+    assert run.diverged is not None and "failed sensor" in run.final.stop_reason
+    assert run.final.steps <= 60  # 50 held samples, then the run stops
+
+
 FAULTS = [
     ("faults.force_nan_rate", 0.02), ("faults.force_nan_rate", 0.2),
     ("faults.force_spike_rate", 0.01), ("faults.force_spike_rate", 0.1),
@@ -63,7 +72,8 @@ def test_certified_filter_rides_out_sensor_faults(tmp_path, key, rate):
     completes, the rejected readings are counted (about rate x steps), and the TRUE force stays
     within 0.1 N of the limit over every episode."""
     cfg = load_config("paper_case2", ["filter.barrier=force_bound", "contact.true.n=0.9",
-                                      "sim.duration=4", f"{key}={rate}"])
+                                      "sim.duration=4", "faults.max_force_jump_N=5",
+                                      f"{key}={rate}"])
     run_scenario(cfg, ["gpracbf"], tmp_path)
     e = json.loads((tmp_path / "summary.json").read_text())["filters"]["gpracbf"]
     assert not e["diverged"] and e["completed"]

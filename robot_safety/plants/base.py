@@ -96,9 +96,11 @@ class AxisPlant(ABC):
     def measurement_fault(self) -> str | None:
         """What makes the current measurement beyond any physical reading, or None.
 
-        The axis signals are checked by the simulation loop; a plant adds its own sensors.
+        The axis signals are checked by the simulation loop; a plant adds its own sensors. A
+        sensor guard that has rejected too many readings in a row reports a failed sensor.
         """
-        return None
+        faults = getattr(self, "_faults", None)
+        return None if faults is None else faults.failure()
 
     def extras(self) -> dict[str, np.ndarray]:
         """TRUE state beyond the axis now, before the step (e.g. ``q, v, p_tcp`` on the arm)."""

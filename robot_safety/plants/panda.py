@@ -290,6 +290,9 @@ class PandaPlant(AxisPlant):
 
     def measurement_fault(self) -> str | None:
         """Measured joints non-finite, more than 1 rad outside their range or 10x too fast."""
+        failed = super().measurement_fault()
+        if failed is not None:
+            return failed
         q_m, v_m = self._q_m, self._v_m
         if not (np.all(np.isfinite(q_m)) and np.all(np.isfinite(v_m))):
             return "measured joint positions or velocities are non-finite"

@@ -37,6 +37,7 @@ def cli(*args, cwd=None):
     (["run", "paper_case1", "--set", "sim.dt=0.00001", "--set", "sim.duration=600"],
      "control steps per episode exceeds"),
     (["run", "paper_case1", "--set", "point_mass.x0=0.1"], "already past the limit"),
+    (["run", "panda_case2", "--set", "panda.plane.normal=[0, 0, -1]"], "faces away from the tool"),
     (["bench", "--steps", "0"], "must be within"),
     (["bench", "--points", "100000"], "must be within"),
     (["replay", "x.npz", "--fps", "1e9"], "must be within"),

@@ -8,6 +8,8 @@ the controller does not know and the TRUE contact law, is integrated by ABA.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -29,6 +31,9 @@ COULOMB_VELOCITY: float = 0.01
 
 #: Largest initial penetration accepted at the start posture [m].
 MAX_START_PENETRATION: float = 1e-4
+
+#: Smallest cosine between the tool axis and the plane's inward normal at the start (60 deg).
+MIN_TOOL_FACING: float = 0.5
 
 #: Smallest factor applied to a link mass or inertia by the model error (keeps them positive).
 MIN_SCALE_FACTOR: float = 0.05
@@ -161,6 +166,14 @@ class PandaPlant(AxisPlant):
                 f"panda.plane.gap (= {pc.plane.gap}) or reduce panda.plane.point . n "
                 f"(= {float(np.dot(pc.plane.point, self._normal_in_world)):.4g} m)")
         self._P_tangent = np.eye(3) - np.outer(self._normal_in_world, self._normal_in_world)
+        facing = float(self._R_ref_in_world[:, 2] @ self._normal_in_world)
+        if facing > -MIN_TOOL_FACING:
+            raise ScenarioError(
+                f"panda.plane.normal {pc.plane.normal} faces away from the tool: the tool axis "
+                f"(z of {pc.frame}) at the start posture makes cos = {-facing:.3f} with the "
+                f"inward normal (at least {MIN_TOOL_FACING} needed, i.e. within "
+                f"{math.degrees(math.acos(MIN_TOOL_FACING)):.0f} degrees); tilt the normal "
+                f"towards the tool or change panda.q0")
         # the contact must be resolved by the plant's substep (on the arm's apparent mass along
         # n) and by the control period (the outer loop feeds the measured force back through
         # m_d once per period)

@@ -30,10 +30,6 @@ class GPTermsMixin:
         """Add the episode's data (Remark 4.1)."""
         return self.residual.learn(records, dt, self.theta_ref(), rng)
 
-    def learning_converged(self, records: list[StepRecord]) -> bool:
-        """A complete episode ends learning (Remark 4.1); so does a full GP."""
-        return True
-
     def learning_exhausted(self) -> bool:
         """No data can be added any more (``gp.max_points``)."""
         return self.residual.status != "learning"

@@ -95,6 +95,10 @@ _CAMERA_DISTANCE_M = 1.1  # [m] for one arm; grows with the width of a compariso
 # ----------------------------------------------------------------------------------- loading
 
 
+#: Largest uncompressed size of a trajectory archive ``replay`` reads (a 1 h arm run is ~1.4 GB).
+MAX_TRAJECTORY_BYTES: int = 2 * 2**30
+
+
 def load_replay_trajectory(path: str | Path) -> dict[str, np.ndarray]:
     """Load a ``trajectory.npz`` of the Panda plant and check it can be replayed.
 
@@ -114,6 +118,15 @@ def load_replay_trajectory(path: str | Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         what = "is a directory, not a file" if path.is_dir() else "does not exist"
         raise InputError(f"replay trajectory '{path}' {what}")
+    try:  # the uncompressed size first: a small archive can expand to gigabytes
+        with zipfile.ZipFile(path) as zf:
+            size = sum(info.file_size for info in zf.infolist())
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise InputError(f"replay trajectory '{path}' is not a readable .npz archive "
+                         f"({type(exc).__name__}: {_one_line(exc)})") from exc
+    if size > MAX_TRAJECTORY_BYTES:
+        raise InputError(f"replay trajectory '{path}' expands to {size / 2**30:.2f} GiB; at most "
+                         f"{MAX_TRAJECTORY_BYTES / 2**30:.0f} GiB is read")
     try:
         loaded = np.load(path, allow_pickle=False)
         if not isinstance(loaded, Mapping):  # an NpzFile is a Mapping, a .npy gives an array

@@ -230,6 +230,11 @@ def _dispatch(args: argparse.Namespace) -> int:
     except BrokenPipeError:  # the reader went away (e.g. `| head`): nothing more to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:  # the disk or the OS refused a write: nothing half-written remains
+        where = f" '{exc.filename}'" if getattr(exc, "filename", None) else ""
+        print(f"robot-safety: error: cannot write{where}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("robot-safety: interrupted; the finished filters are in the output folder "
               "(summary.json says \"interrupted\": true)", file=sys.stderr)

@@ -233,3 +233,26 @@ def test_sigterm_keeps_the_finished_filters_and_says_interrupted(tmp_path):
     leftovers = [q.name for q in out.rglob(".*")]
     assert leftovers == [], leftovers  # no temporary files, no lock
     assert "Traceback" not in err
+
+
+def test_a_full_disk_is_one_line_exit_1_and_nothing_half_written(tmp_path, monkeypatch, capsys):
+    import errno
+
+    import robot_safety.fileio as fileio
+
+    real = fileio.write_atomic
+
+    def full(path, write):  # the disk fills up while the trajectory is being written
+        def failing(tmp):
+            write(tmp)
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, failing if str(path).endswith(".npz") else write)
+
+    monkeypatch.setattr(fileio, "write_atomic", full)
+    monkeypatch.setattr("robot_safety.output.write_atomic", full)
+    code = main(["run", "paper_case1", "--filter", "cbf", "--set", "sim.duration=0.1", "--out",
+                 str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and "No space left on device" in err[-1] and "Traceback" not in "\n".join(err)
+    assert not [p for p in (tmp_path / "o").rglob("*.tmp")]  # the partial file was removed
+    assert not (tmp_path / "o" / "cbf" / "trajectory.npz").exists()

@@ -138,7 +138,7 @@ def _arm_rows(points: int, steps: int, rng: np.random.Generator) -> list[BenchRo
     profile = ForceProfile(cfg.profile)
     for name in FILTER_NAMES:
         plant = PandaPlant(cfg)
-        filt = make_filter(name, cfg, plant.mass, plant.axis_noise_std)
+        filt = make_filter(name, cfg, plant.mass, plant.axis_noise_std, plant.force_noise_std)
         _load_gp(filt, points, rng)
         nominal = NominalForceController(cfg.nominal, cfg.sim.dt)
         plant.reset(np.random.default_rng(1))

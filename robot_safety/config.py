@@ -202,7 +202,8 @@ class ForceBoundConfig:
                                     "on [x, xdot] [m, m/s]", length=2, gt=0.0)
     amplitude: list[float] = _f([1000.0, 20.0], doc="prior std of the stiffness error [N/m] and "
                                 "the damping error [N s/m]", length=2, gt=0.0)
-    noise_std: float = _f(0.03, doc="force-sample noise of the residual GP [N]", ge=1e-6)
+    noise_std: float = _f(0.03, doc="force-sample noise of the residual GP [N] (at least the "
+                          "force sensor's)", ge=1e-6)
     stiffness_floor: float = _f(5.0, doc="floor of the stiffness error's posterior std [N/m]",
                                 ge=0.0)
     fit_amplitude: bool = _f(True, doc="fit both GPs' amplitudes by marginal likelihood per "

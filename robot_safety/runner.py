@@ -45,7 +45,7 @@ def validate_scenario(cfg: ScenarioConfig, filters: list[str]) -> None:
                             f"f_limit = {cfg.f_limit:g} N at penetration {start.x:.4g} m (check "
                             f"the initial state, e.g. point_mass.x0, or panda.plane)")
     for name in filters:
-        make_filter(name, cfg, plant.mass, plant.axis_noise_std)
+        make_filter(name, cfg, plant.mass, plant.axis_noise_std, plant.force_noise_std)
 
 
 def default_out_dir(cfg: ScenarioConfig) -> Path:

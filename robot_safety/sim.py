@@ -233,7 +233,8 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
     """
     seed = cfg.seed if seed is None else seed
     plant = make_plant(cfg)
-    filt = make_filter(filter_name, cfg, plant.mass, plant.axis_noise_std)
+    filt = make_filter(filter_name, cfg, plant.mass, plant.axis_noise_std,
+                       plant.force_noise_std)
     nominal = NominalForceController(cfg.nominal, cfg.sim.dt)
     profile = ForceProfile(cfg.profile)
     n_steps = cfg.sim.n_steps

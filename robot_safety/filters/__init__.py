@@ -20,11 +20,12 @@ from robot_safety.filters.racbf import RaCBF
 
 
 def make_filter(name: str, cfg: ScenarioConfig, mass: float,
-                axis_noise_std: tuple[float, float] = (0.0, 0.0)) -> SafetyFilter:
+                axis_noise_std: tuple[float, float] = (0.0, 0.0),
+                force_noise_std: float = 0.0) -> SafetyFilter:
     """Build filter ``name`` for a scenario whose axis mass is ``mass`` [kg].
 
-    ``axis_noise_std`` is the plant's penetration and rate noise [m, m/s] (the certified
-    barrier is made robust to it).
+    ``axis_noise_std`` is the plant's penetration and rate noise [m, m/s] and
+    ``force_noise_std`` its force sensor's [N] (the certified barrier is made robust to them).
 
     Raises:
         ValueError: unknown name.
@@ -60,7 +61,8 @@ def make_filter(name: str, cfg: ScenarioConfig, mass: float,
         box = (np.array(ad.theta_min), np.array(ad.theta_max)) if name == "gpracbf" else None
         cls = ForceBoundGPRaCBF if name == "gpracbf" else ForceBoundGPCBF
         return cls(cfg.f_limit, mass, theta0, cfg.force_bound, fc.u_min, fc.u_max, fc.solver,
-                   theta_box=box, axis_noise_std=axis_noise_std)
+                   theta_box=box, axis_noise_std=axis_noise_std,
+                   force_noise_std=force_noise_std)
     if name == "gpcbf":
         return GPCBF(barrier, theta0, fc.alpha, residual=residual(), **common)
     if name == "gpracbf":

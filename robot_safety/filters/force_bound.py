@@ -83,6 +83,8 @@ class ForceBoundFilter(SafetyFilter):
             evaluated ``beta`` of these below the measurement (``h_0 - beta sigma_x |h_0'|``,
             ``psi - beta sigma_xdot |h_0'| / alpha_1``), and the force samples carry their
             effect as per-sample noise.
+        force_noise_std: the force sensor's noise [N]; the residual GP's sample noise is at
+            least this (``max(force_bound.noise_std, force_noise_std)``).
     """
 
     is_socp = True
@@ -92,7 +94,8 @@ class ForceBoundFilter(SafetyFilter):
     def __init__(self, f_limit: float, mass: float, theta0: np.ndarray, cfg: ForceBoundConfig,
                  u_min: float, u_max: float, solver: str = "auto",
                  theta_box: tuple[np.ndarray, np.ndarray] | None = None,
-                 axis_noise_std: tuple[float, float] = (0.0, 0.0)) -> None:
+                 axis_noise_std: tuple[float, float] = (0.0, 0.0),
+                 force_noise_std: float = 0.0) -> None:
         super().__init__(None, theta0)
         self.sigma_x, self.sigma_v = float(axis_noise_std[0]), float(axis_noise_std[1])
         if not (self.sigma_x >= 0.0 and self.sigma_v >= 0.0):
@@ -108,7 +111,7 @@ class ForceBoundFilter(SafetyFilter):
         self.force_amplitudes = (cfg.amplitude[0], cfg.amplitude[1])
         self.accel_amplitudes = (cfg.accel_amplitude[0], cfg.accel_amplitude[1])
         self.force_gp = VaryingCoefficientGP(np.array(cfg.length_scales), self.force_amplitudes,
-                                             cfg.noise_std)
+                                             max(cfg.noise_std, float(force_noise_std)))
         self.bound = ForceLowerBound(self.theta0, self.force_gp, cfg.beta, cfg.stiffness_floor)
         self.accel_gp = ADPGaussianProcess(np.array(cfg.accel_length_scales),
                                            self.accel_amplitudes, cfg.accel_noise_std)

@@ -118,12 +118,14 @@ def load_replay_trajectory(path: str | Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         what = "is a directory, not a file" if path.is_dir() else "does not exist"
         raise InputError(f"replay trajectory '{path}' {what}")
-    try:  # the uncompressed size first: a small archive can expand to gigabytes
-        with zipfile.ZipFile(path) as zf:
-            size = sum(info.file_size for info in zf.infolist())
-    except (OSError, zipfile.BadZipFile) as exc:
-        raise InputError(f"replay trajectory '{path}' is not a readable .npz archive "
-                         f"({type(exc).__name__}: {_one_line(exc)})") from exc
+    size = 0
+    if zipfile.is_zipfile(path):  # the uncompressed size first: it can expand to gigabytes
+        try:
+            with zipfile.ZipFile(path) as zf:
+                size = sum(info.file_size for info in zf.infolist())
+        except (OSError, zipfile.BadZipFile) as exc:
+            raise InputError(f"replay trajectory '{path}' is not a readable .npz archive "
+                             f"({type(exc).__name__}: {_one_line(exc)})") from exc
     if size > MAX_TRAJECTORY_BYTES:
         raise InputError(f"replay trajectory '{path}' expands to {size / 2**30:.2f} GiB; at most "
                          f"{MAX_TRAJECTORY_BYTES / 2**30:.0f} GiB is read")

@@ -6,17 +6,15 @@ the measured force can be non-finite (``force_nan_rate``, per sample), spike by
 encoders (the penetration sensor on the point mass) can read non-finite (``joint_nan_rate``);
 the actuator can deliver ``torque_scale`` times what is commanded.
 
-The guard sits where the controller reads its sensors: a non-finite reading, or a force that
-jumps by more than ``faults.max_force_jump_N`` from the last accepted sample, is rejected and
-the last accepted value is held (counted in ``sensor_faults``; the first sample of an episode
-is judged against 0 N, since every run starts out of contact). The spike test is on when
-``faults.max_force_jump_N`` is set (> 0); non-finite readings are always rejected. A sensor
-whose readings are rejected ``MAX_HELD_SAMPLES`` times in a row has failed, and the run ends as
-not valid rather than holding a stale value. A jump that persists for
-``PERSISTENT_SAMPLES`` consecutive samples that agree with each other is a real change, not a
-spike, and is accepted. A bias cannot be
-told from the surface and passes: the guarantee of the certified barrier assumes an unbiased
-force sensor (docs/method.md §10).
+The guard sits where the controller reads its sensors. A non-finite reading is always
+rejected; with ``faults.max_force_jump_N`` set (> 0), so is a force that jumps further than that
+from the last accepted sample (the first sample of an episode is judged against 0 N: every run
+starts out of contact). A rejected reading is replaced by the last accepted value and counted
+(``sensor_faults``). A jump that persists for ``PERSISTENT_SAMPLES`` consecutive samples that
+agree with each other is a real change, not a spike, and is accepted. A sensor whose readings
+are rejected ``MAX_HELD_SAMPLES`` times in a row has failed, and the run ends as not valid
+rather than holding a stale value. A bias cannot be told from the surface and passes: the
+guarantee of the certified barrier assumes an unbiased force sensor (docs/method.md §10).
 """
 
 from __future__ import annotations

@@ -288,12 +288,6 @@ def _columns(filters: Mapping[str, Mapping[str, Any]]) -> list[Column]:
             if not c.optional or any(lookup(e, c.key) is not None for e in filters.values())]
 
 
-def is_violating(entry: Mapping[str, Any]) -> bool:
-    """Whether a filter's entry reports violations > 0 (an unknown count is not violating)."""
-    v = _number(entry.get("violations"))
-    return v is not None and v > 0
-
-
 #: Plain-text status of each verdict of :func:`safety_status`.
 STATUS_TEXT = {"violating": "VIOLATED", "safe": "safe", "incomplete": "INCOMPLETE",
                "learning-violation": "VIOLATED-IN-LEARNING", "diverged": "DIVERGED",
@@ -452,16 +446,13 @@ def _common(filters: Mapping[str, Mapping[str, Any]], key: str) -> Any:
 def _verdict_html(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str, Any]]) -> str:
     if not filters:
         return "<p class=\"verdict\">No filter results in this summary.</p>\n"
-    bad = [n for n, e in filters.items() if is_violating(e)]
-    unknown = [n for n, e in filters.items() if _number(e.get("violations")) is None]
-    short = [n for n, e in filters.items() if safety_status(e) == "incomplete"]
-    learned = [n for n, e in filters.items() if safety_status(e) == "learning-violation"]
-    broken = [n for n, e in filters.items() if safety_status(e) == "diverged"]
-    idle = [n for n, e in filters.items() if safety_status(e) == "no-contact"]
-    bad = [n for n in bad if n not in broken]
-    unknown = [n for n in unknown if n not in broken]
-    safe = (len(filters) - len(bad) - len(unknown) - len(short) - len(learned) - len(broken)
-            - len(idle))
+    by_status: dict[str, list[str]] = {}
+    for n, e in filters.items():
+        by_status.setdefault(safety_status(e), []).append(n)
+    bad, unknown, short, learned, broken, idle = (
+        by_status.get(k, []) for k in ("violating", "unknown", "incomplete",
+                                       "learning-violation", "diverged", "no-contact"))
+    safe = len(by_status.get("safe", []))
     parts = [f"<b>{safe} of {len(filters)}</b> filters kept f_c ≥ f_limit at every step"]
     if bad:
         parts.append("violated: " + ", ".join(

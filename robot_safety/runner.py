@@ -229,13 +229,15 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
                 summary["compare_replay"] = "replay.html"
     except KeyboardInterrupt:
         summary["interrupted"] = True
-        summary["record"]["duration_s"] = round(time.perf_counter() - t_start, 3)
-        summary["report"] = "report.html"
-        write_report(summary, out_dir)
-        write_json(out_dir / "summary.json", summary)
+        _finish(summary, out_dir, t_start)
         raise
+    _finish(summary, out_dir, t_start)
+    return summary
+
+
+def _finish(summary: dict[str, Any], out_dir: Path, t_start: float) -> None:
+    """Write the report and the final summary (with the run's duration)."""
     summary["report"] = "report.html"
     summary["record"]["duration_s"] = round(time.perf_counter() - t_start, 3)
     write_report(summary, out_dir)
     write_json(out_dir / "summary.json", summary)
-    return summary

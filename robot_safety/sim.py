@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -105,8 +106,8 @@ class StopRule:
         self.f_limit, self.window = cfg.f_limit, lc.stop_window
         self.threshold = lc.stop_sigmas * force_noise_std / math.sqrt(lc.stop_window)
         self.stop_margin = lc.stop_margin
-        self._margin: list[float] = []
-        self._gap: list[float] = []
+        self._margin: deque[float] = deque(maxlen=lc.stop_window)
+        self._gap: deque[float] = deque(maxlen=lc.stop_window)
 
     def check(self, f_meas: float, f_bound: float, t: float) -> str:
         """The stop reason at this sample, or ``"horizon"`` to go on."""
@@ -117,13 +118,13 @@ class StopRule:
             self._gap.append(f_meas - f_bound)
         if len(self._margin) < w:
             return "horizon"
-        mean = sum(self._margin[-w:]) / w
+        mean = sum(self._margin) / w
         threshold = -self.threshold if certified else self.threshold
         if mean < self.stop_margin + threshold:
             return (f"measured margin {mean:.3f} N (mean of {w}) below learning.stop_margin "
                     f"{threshold:+.3f} N at t={t:.3f}s")
         if certified and len(self._gap) >= w:
-            gap = sum(self._gap[-w:]) / w
+            gap = sum(self._gap) / w
             if gap < -self.threshold:
                 return (f"force sensor {-gap:.3f} N below the certified bound (mean of {w}) "
                         f"at t={t:.3f}s")

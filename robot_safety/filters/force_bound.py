@@ -30,6 +30,7 @@ import numpy as np
 
 from robot_safety.config import ForceBoundConfig
 from robot_safety.filters.base import FilterOutput, SafetyFilter, StepRecord
+from robot_safety.filters.windows import held_mean, trapezoid_mean
 from robot_safety.force_bound import ForceLowerBound, HOCBFTerms, hocbf_terms
 from robot_safety.gp import ADPGaussianProcess
 from robot_safety.gp.varying import FitGrid, StiffnessSlice, VaryingCoefficientGP
@@ -118,7 +119,6 @@ class ForceBoundFilter(SafetyFilter):
         # the GP's raw force samples (targets follow the trend)
         self._force_S = np.zeros((0, 2))
         self._force_F = np.zeros(0)
-        self.last_bound_change = math.inf
         self.learning_status = "learning"
         self._previous: ForceLowerBound | None = None  # the bound before the last learning
 
@@ -228,10 +228,8 @@ class ForceBoundFilter(SafetyFilter):
         x = x[x > 0.0][:: self.cfg.candidate_stride]
         if len(x) == 0:
             return True
-        now = self._static_bound_at(x)
-        before = np.array([self._previous.static(float(xi)).value for xi in x])
-        self.last_bound_change = float(np.mean(np.abs(now - before)))
-        return self.last_bound_change < self.cfg.converge_tol
+        moved = self._static_bound_at(x) - self._static_bound_at(x, self._previous)
+        return float(np.mean(np.abs(moved))) < self.cfg.converge_tol
 
     def load_data(self, S: np.ndarray, F: np.ndarray, S_accel: np.ndarray, U_accel: np.ndarray,
                   W_accel: np.ndarray) -> None:
@@ -263,8 +261,10 @@ class ForceBoundFilter(SafetyFilter):
                             + (float(self.bound.theta[1]) * self.sigma_v) ** 2)
         self.force_gp.set_data(S, self.bound.residual_targets(S, F), extra)
 
-    def _static_bound_at(self, x: np.ndarray) -> np.ndarray:
-        return np.array([self.bound.static(float(xi)).value for xi in x])
+    def _static_bound_at(self, x: np.ndarray, bound: ForceLowerBound | None = None) -> np.ndarray:
+        """``l(x)`` of ``bound`` (default: the current one) at penetrations ``x``."""
+        bound = self.bound if bound is None else bound
+        return np.array([bound.static(float(xi)).value for xi in x])
 
     def end_episode(self, records: list[StepRecord], dt: float, rng: np.random.Generator,
                     ) -> dict[str, object]:
@@ -281,7 +281,7 @@ class ForceBoundFilter(SafetyFilter):
         F_all = np.array([r.f_meas for r in records])
         U_all = np.array([r.u for r in records])
         contact = np.flatnonzero(S_all[:, 0] > 0.0)[::stride]
-        x_probe = S_all[S_all[:, 0] > 0.0, 0][::stride]
+        x_probe = S_all[contact, 0]
         before = self._static_bound_at(x_probe) if len(x_probe) else np.zeros(0)
         self._previous = copy.deepcopy(self.bound)
 
@@ -305,15 +305,13 @@ class ForceBoundFilter(SafetyFilter):
 
         accel_added = self._learn_accel(S_all, F_all, U_all, dt)
         after = self._static_bound_at(x_probe) if len(x_probe) else np.zeros(0)
-        self.last_bound_change = float(np.mean(np.abs(after - before))) if len(x_probe) else 0.0
+        # how far this episode's data moved the bound over its own contact states (none: inf)
+        change = float(np.mean(np.abs(after - before))) if len(x_probe) else math.inf
         if self.force_gp.n_points >= cfg.max_points:
             self.learning_status = ("force GP data cap reached (force_bound.max_points): "
                                     "learning ended")
-        elif len(contact) == 0:
-            self.learning_status = "learning"  # no contact yet: nothing to learn from
-            self.last_bound_change = math.inf
         return {"gp_points_added": len(chosen), "accel_points_added": accel_added,
-                "bound_change_N": self.last_bound_change,
+                "bound_change_N": change,
                 "theta_hat": self.bound.theta.tolist(),
                 "gp_amplitude_1": self.force_gp.amplitudes[0],
                 "gp_amplitude_2": self.force_gp.amplitudes[1],
@@ -326,14 +324,9 @@ class ForceBoundFilter(SafetyFilter):
         if len(U) <= W or room <= 0:
             return 0
         starts = np.arange(0, len(U) - W, cfg.candidate_stride)
-        y = (U + F) / self.mass  # the outer loop's commanded acceleration of each step
-        csum_y = np.concatenate([[0.0], np.cumsum(y)])
-        csum_u = np.concatenate([[0.0], np.cumsum(U)])
-        csum_s = np.vstack([np.zeros(2), np.cumsum(S, axis=0)])
-        y_mean = (csum_y[starts + W] - csum_y[starts]) / W
-        U_mean = (csum_u[starts + W] - csum_u[starts]) / W
-        # trapezoidal state mean over [k, k+W] (the state is sampled at both ends)
-        S_mean = (csum_s[starts + W + 1] - csum_s[starts] - 0.5 * (S[starts] + S[starts + W])) / W
+        y_mean = held_mean((U + F) / self.mass, starts, W)  # the commanded acceleration
+        U_mean = held_mean(U, starts, W)
+        S_mean = trapezoid_mean(S, starts, W)
         a_meas = (S[starts + W, 1] - S[starts, 1]) / (W * dt)
         z = a_meas - y_mean
         chosen = self.accel_gp.greedy_append(S_mean, U_mean, z, min(cfg.points_per_episode,

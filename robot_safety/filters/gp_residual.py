@@ -22,6 +22,7 @@ import numpy as np
 from robot_safety.barrier import ContactForceBarrier
 from robot_safety.config import GPConfig, LearningConfig
 from robot_safety.filters.base import StepRecord
+from robot_safety.filters.windows import held_mean, trapezoid_mean
 from robot_safety.gp import ADPGaussianProcess, GPPrediction, theorem_beta
 
 log = logging.getLogger(__name__)
@@ -138,17 +139,13 @@ class GPResidual:
         f = np.array([v for _, v in src])
         u = np.array([r.u for r in records])
         starts = np.arange(0, len(records) - W, self.cfg.candidate_stride)
-        csum_phi = np.vstack([np.zeros(2), np.cumsum(phi, axis=0)])
-        csum_u = np.concatenate([[0.0], np.cumsum(u)])
-        # trapezoidal mean of the state over [k, k+W]: second-order accurate for the rate of
-        # h over the window (a left-point mean is off by k * xddot * dt / 2)
-        S = (csum_phi[starts + W + 1] - csum_phi[starts]
-             - 0.5 * (phi[starts] + phi[starts + W])) / W
-        U = (csum_u[starts + W] - csum_u[starts]) / W
+        # window means aligned with the motion: trapezoidal for the sampled state (a left-point
+        # mean is off by k * xddot * dt / 2), plain for the input held over each step
+        S = trapezoid_mean(phi, starts, W)
+        U = held_mean(u, starts, W)
         dphi = phi[starts + W] - phi[starts]
         df = f[starts + W] - f[starts]
-        csum_f = np.concatenate([[0.0], np.cumsum(f)])
-        fbar = (csum_f[starts + W] - csum_f[starts]) / W  # the force of the steps held
+        fbar = held_mean(f, starts, W)  # the force of the steps held
         T = np.full(len(starts), W * dt)
         z = self.targets(S, U, dphi, df, T, theta_ref, fbar)
         eps = rng.normal(0.0, self.cfg.noise_std, len(starts)) if oracle else np.zeros(len(starts))

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robot_safety.faults import SensorFaults
+
 #: Largest |penetration| [m] and |penetration rate| [m/s] of a run that has not blown up.
 MAX_ABS_PENETRATION: float = 100.0
 MAX_ABS_RATE: float = 10.0
@@ -68,6 +70,7 @@ class AxisPlant(ABC):
     mass: float
     force_noise_std: float
     axis_noise_std: tuple[float, float] = (0.0, 0.0)
+    _faults: SensorFaults  # the sensor guard: every plant reads its sensors through one
 
     @abstractmethod
     def reset(self, rng: np.random.Generator) -> None:
@@ -99,8 +102,7 @@ class AxisPlant(ABC):
         The axis signals are checked by the simulation loop; a plant adds its own sensors. A
         sensor guard that has rejected too many readings in a row reports a failed sensor.
         """
-        faults = getattr(self, "_faults", None)
-        return None if faults is None else faults.failure()
+        return self._faults.failure()
 
     def extras(self) -> dict[str, np.ndarray]:
         """TRUE state beyond the axis now, before the step (e.g. ``q, v, p_tcp`` on the arm)."""

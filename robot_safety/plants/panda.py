@@ -174,13 +174,13 @@ class PandaPlant(AxisPlant):
                 f"inward normal (at least {MIN_TOOL_FACING} needed, i.e. within "
                 f"{math.degrees(math.acos(MIN_TOOL_FACING)):.0f} degrees); tilt the normal "
                 f"towards the tool or change panda.q0")
-        # the contact must be resolved by the plant's substep (on the arm's apparent mass along
-        # n) and by the control period (the outer loop feeds the measured force back through
-        # m_d once per period)
         # joint-sensor noise seen on the contact axis at the start posture: |J_n| sigma
         jn0 = self._axis_jacobian(self._q0)
         self.axis_noise_std = (float(np.linalg.norm(jn0)) * err.q_noise_std,
                                float(np.linalg.norm(jn0)) * err.v_noise_std)
+        # the contact must be resolved by the plant's substep (on the arm's apparent mass along
+        # n) and by the control period (the outer loop feeds the measured force back through
+        # m_d once per period)
         check_integrable(self._law, cfg.f_limit, self.apparent_mass(self._q0), self._dt_sub,
                          "raise panda.substeps by a factor of at least {factor}")
         check_integrable(self._law, cfg.f_limit, self.mass, self.dt,
@@ -325,10 +325,7 @@ class PandaPlant(AxisPlant):
 
     def _axis_jacobian(self, q: np.ndarray) -> np.ndarray:
         """``J_lin(q)^T n``, shape (7,): joint rates to the TCP's normal velocity."""
-        data = self._model.createData()
-        pin.computeJointJacobians(self._model, data, np.asarray(q, dtype=float))
-        jac = pin.getFrameJacobian(self._model, data, self._fid, LWA)
-        return np.asarray(jac[:3].T @ self._normal_in_world)
+        return self.joint_torques_from_tcp_force(q, self._normal_in_world)
 
     def apparent_mass(self, q: np.ndarray) -> float:
         """Apparent mass of the TCP along the plane normal, ``1 / (n^T J M^-1 J^T n)`` [kg]."""

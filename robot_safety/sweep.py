@@ -12,7 +12,9 @@ Outputs in the study's folder:
 - ``runs.csv``: one row per run and filter, appended as each task finishes (a resumed sweep runs
   only the missing rows);
 - ``sweep.json``: per filter the violating-run count, ``p_violation`` with its exact
-  Clopper-Pearson 95 % interval, incomplete runs and quantiles, recomputed from ``runs.csv``.
+  Clopper-Pearson 95 % interval, incomplete runs and quantiles, recomputed from ``runs.csv``;
+- ``sweep_report.html`` (and ``plots/``): the page a user reads
+  (:mod:`robot_safety.sweep_report`).
 """
 
 from __future__ import annotations
@@ -279,7 +281,8 @@ def statistics(rows: Sequence[dict[str, Any]], study: Study) -> dict[str, Any]:
     """The ``sweep.json`` of ``rows`` (from ``runs.csv``)."""
     per: dict[str, Any] = {}
     for name in study.filters:
-        mine = sorted((r for r in rows if r["filter"] == name), key=lambda r: int(r["run"]))
+        mine = sorted((r for r in rows if r["filter"] == name and int(r["run"]) < study.runs),
+                      key=lambda r: int(r["run"]))
         n = len(mine)
         k = sum(violated(r) for r in mine)
         lo, hi = clopper_pearson(k, n)
@@ -377,8 +380,12 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None, address: s
     columns = [*LEAD_COLUMNS, *(k for k, _ in study.vary), *RESULT_COLUMNS]
     if todo:
         _execute(study, todo, csv_path, columns, rows, workers, address, progress, on_row)
-    summary = statistics(read_rows(csv_path), study)
+    rows = read_rows(csv_path)
+    summary = statistics(rows, study)
     (out / "sweep.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+    from robot_safety.sweep_report import write_sweep_report
+
+    write_sweep_report(summary, rows, out)
     return summary
 
 

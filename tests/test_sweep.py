@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import subprocess
 import sys
 
@@ -141,6 +142,23 @@ def test_statistics_count_the_rows():
     assert out["constrained_mean_margin_N"]["50"] == 0.5
 
 
+def test_rows_past_the_study_runs_are_not_counted():
+    s = study(filters=("cbf",), runs=2)
+    rows = [{"run": i, "filter": "cbf", "completed": "True", "diverged": "False",
+             "violations_all_episodes": 1, "max_violation_all_episodes_N": 0.2,
+             "constrained_mean_margin_N": 0.1} for i in range(3)]
+    assert statistics(rows, s)["filters"]["cbf"]["runs"] == 2
+
+
+@pytest.mark.parametrize("ci, css", [((0.0, 0.018), "ok"), ((0.0, 0.071), "inc"),
+                                     ((0.03, 0.2), "inc"), ((0.051, 0.3), "bad"),
+                                     ((0.0, 0.05), "ok")])
+def test_verdict_against_delta(ci, css):
+    from robot_safety.sweep_report import verdict
+
+    assert verdict(ci)[0] == css
+
+
 def _rows(path):
     with (path / "runs.csv").open(newline="") as fh:
         return list(csv.DictReader(fh))
@@ -159,6 +177,17 @@ def test_a_sweep_on_ray_resumes_to_the_same_result(tmp_path):
         k = sum(int(r["violations_all_episodes"]) > 0 for r in mine)
         assert entry["runs"] == len(mine) == 6 and entry["violating_runs"] == k
         assert entry["p_violation_ci95"] == pytest.approx(list(clopper_pearson(k, 6)))
+    # the report page shows sweep.json's counts and intervals, and its plots are PNGs
+    page = (tmp_path / "whole" / "sweep_report.html").read_text()
+    for name, entry in whole["filters"].items():
+        lo, hi = entry["p_violation_ci95"]
+        row = re.search(rf'<td class="name">{name}<span.*?</tr>', page).group(0)
+        cells = re.findall(r"<td>([^<]*)</td>", row)
+        assert cells[:4] == [str(entry["runs"]), str(entry["violating_runs"]),
+                             f"{entry['p_violation']:.3f}", f"[{lo:.3f}, {hi:.3f}]"]
+    assert page.count("data:image/png;base64,") == 3
+    for png in ("p_violation.png", "vs_parameters.png", "distributions.png"):
+        assert (tmp_path / "whole" / "plots" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the sampled values in the file are the study's
     for r in rows:
         values, seed = sample_run(s, int(r["run"]))

@@ -61,7 +61,7 @@ class ScenarioResult:
 def simulate(config: str | ScenarioConfig = "panda_case2", filters: list[str] | None = None, *,
              overrides: list[str] | None = None, seed: int | None = None,
              out_dir: str | Path | None = None, force: bool = False,
-             progress: ProgressFn | None = None) -> ScenarioResult:
+             progress: ProgressFn | None = None, jobs: int = 1) -> ScenarioResult:
     """Run filters on a scenario and return typed results.
 
     Args:
@@ -71,7 +71,9 @@ def simulate(config: str | ScenarioConfig = "panda_case2", filters: list[str] | 
         seed: noise seed (default: the config's).
         out_dir: write every output there, as ``robot-safety compare --out`` does.
         force: replace a non-empty ``out_dir``.
-        progress: callback receiving progress lines.
+        progress: callback receiving progress lines (in worker processes only a module-level
+            function is passed on).
+        jobs: with ``out_dir``, run the filters in this many processes (same results).
 
     Raises:
         ConfigError, ScenarioError, InputError: as the CLI reports them (exit code 2).
@@ -89,7 +91,7 @@ def simulate(config: str | ScenarioConfig = "panda_case2", filters: list[str] | 
 
         collected: dict[str, tuple[FilterSummary, RunResult]] = {}
         run_scenario(cfg, names, Path(out_dir), seed=seed, progress=progress, force=force,
-                     results=collected)
+                     results=collected, jobs=jobs)
         return ScenarioResult(cfg, seed, {n: r[0] for n, r in collected.items()},
                               {n: r[1] for n, r in collected.items()}, Path(out_dir))
     validate_scenario(cfg, names)

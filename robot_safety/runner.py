@@ -160,7 +160,7 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
                  write_replays: bool = True, overrides: list[str] | None = None,
                  command: list[str] | None = None, force: bool = False,
                  results: dict[str, tuple[FilterSummary, RunResult]] | None = None,
-                 ) -> dict[str, Any]:
+                 jobs: int = 1) -> dict[str, Any]:
     """Run ``filters`` on ``cfg``, writing outputs into ``out_dir`` as each filter finishes.
 
     ``summary.json`` is rewritten after every filter, so an interrupted compare keeps what it
@@ -169,7 +169,9 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
     caller maps it to :class:`KeyboardInterrupt`) writes ``"interrupted": true`` and the report
     of the finished filters before it propagates. ``out_dir`` must be new or empty (``force``
     clears it) and is locked while the run writes it. Returns the summary dict; ``results``, if
-    given, receives each filter's typed summary and run as it finishes.
+    given, receives each filter's typed summary and run as it finishes. With ``jobs > 1`` the
+    filters run in that many worker processes (learning filters started first); each filter's
+    run depends on the config and the seed alone, so the outputs equal the serial run's.
 
     Raises:
         InputError: ``out_dir`` is unusable or busy.
@@ -180,12 +182,67 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
     with locked_out_dir(out_dir):
         return _run_into(cfg, filters, out_dir, seed, progress, write_replays,
                          run_record(cfg, overrides, command),
-                         {} if results is None else results)
+                         {} if results is None else results, jobs)
+
+
+def _filter_outputs(cfg: ScenarioConfig, name: str, seed: int, out_dir: Path, one_replay: bool,
+                    progress: ProgressFn | None,
+                    ) -> tuple[FilterSummary, RunResult, dict[str, Any], dict[str, Any]]:
+    """Run one filter and write its own outputs (``<filter>/``): one job of a compare.
+
+    Returns its typed summary, the run, its ``summary.json`` entry and its trajectory arrays.
+    A top-level function, so a worker process can run it.
+    """
+    run: RunResult = run_filter(cfg, name, seed=seed, progress=progress)
+    result = summarize(run, cfg.f_limit)
+    entry = result.to_dict()
+    arrays = trajectory_arrays(run, cfg)
+    fdir = out_dir / name
+    write_trajectory(fdir / "trajectory.npz", arrays)
+    one = {name: arrays}
+    plot_force(one, cfg.f_limit, fdir / "force.png", f"{cfg.scenario}: {name}")
+    plot_margin(one, fdir / "margin.png", f"{cfg.scenario}: {name}")
+    if "beta" in entry:
+        plot_gp(one, {name: float(entry["beta"])}, fdir / "gp_posterior.png",
+                f"{cfg.scenario}: {name}")
+    if one_replay and cfg.plant == "arm" and cfg.replay.enabled:
+        from robot_safety.replay import write_replay
+
+        write_replay({name: arrays}, fdir / "replay.html", fps=cfg.replay.fps,
+                     title=f"{cfg.scenario}: {name}")
+        entry["replay"] = f"{name}/replay.html"
+    return result, run, entry, arrays
+
+
+_WORKER_QUEUE: Any = None  # in a compare's worker process: where its progress lines go
+
+
+def _init_worker(queue: Any) -> None:
+    global _WORKER_QUEUE
+    _WORKER_QUEUE = queue
+
+
+def _queue_progress(line: str) -> None:
+    """A worker's progress callback: the line goes to the parent, which prints it."""
+    if _WORKER_QUEUE is not None:
+        _WORKER_QUEUE.put(line)
+
+
+def _cost_order(cfg: ScenarioConfig, filters: list[str]) -> list[str]:
+    """``filters`` with the learning ones (several episodes each) first: they start first."""
+    def learns(name: str) -> bool:
+        try:
+            return bool(make_filter(name, cfg, 1.0).learns)
+        except Exception:  # only an ordering hint
+            return False
+
+    return sorted(filters, key=lambda n: (not learns(n), filters.index(n)))
 
 
 def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
               progress: ProgressFn | None, write_replays: bool, record: dict[str, Any],
-              results: dict[str, tuple[FilterSummary, RunResult]]) -> dict[str, Any]:
+              results: dict[str, tuple[FilterSummary, RunResult]], jobs: int = 1,
+              ) -> dict[str, Any]:
     t_start = time.perf_counter()
     summary: dict[str, Any] = {
         "scenario": cfg.scenario, "plant": cfg.plant, "f_limit_N": cfg.f_limit, "seed": seed,
@@ -194,39 +251,33 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
     }
     if cfg.plant == "arm":
         summary["robot"] = cfg.arm.urdf or cfg.arm.robot
-    trajs: dict[str, dict] = {}
-    betas: dict[str, float] = {}
-    try:
-        for j, name in enumerate(filters):
-            if progress:
-                progress(f"{name} (filter {j + 1}/{len(filters)}): running "
-                         f"{cfg.sim.duration:g} s at {1.0 / cfg.sim.dt:g} Hz")
-            run: RunResult = run_filter(cfg, name, seed=seed, progress=progress)
-            result = summarize(run, cfg.f_limit)
-            results[name] = (result, run)
-            entry = result.to_dict()
-            arrays = trajectory_arrays(run, cfg)
-            fdir = out_dir / name
-            write_trajectory(fdir / "trajectory.npz", arrays)
-            one = {name: arrays}
-            plot_force(one, cfg.f_limit, fdir / "force.png", f"{cfg.scenario}: {name}")
-            plot_margin(one, fdir / "margin.png", f"{cfg.scenario}: {name}")
-            if "beta" in entry:
-                betas[name] = float(entry["beta"])  # type: ignore[arg-type]
-                plot_gp(one, betas, fdir / "gp_posterior.png", f"{cfg.scenario}: {name}")
-            if (write_replays and cfg.plant == "arm" and cfg.replay.enabled
-                    and (len(filters) == 1 or cfg.replay.per_filter)):
-                from robot_safety.replay import write_replay
+    record["jobs"] = jobs
+    done: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
+    one_replay = write_replays and (len(filters) == 1 or cfg.replay.per_filter)
 
-                write_replay({name: arrays}, fdir / "replay.html", fps=cfg.replay.fps,
-                             title=f"{cfg.scenario}: {name}")
-                entry["replay"] = f"{name}/replay.html"
-            summary["filters"][name] = entry
-            trajs[name] = arrays
-            write_json(out_dir / "summary.json", summary)
-            if progress:
-                progress(f"{name}: violations {entry['violations']}, min margin "
-                         f"{entry['min_margin_N']:.3f} N, episodes {entry['episodes']}")
+    def finished(name: str, out: tuple[FilterSummary, RunResult, dict[str, Any],
+                                       dict[str, Any]]) -> None:
+        result, run, entry, arrays = out
+        results[name] = (result, run)
+        done[name] = (entry, arrays)
+        # in the requested order, whatever order the jobs finish in
+        summary["filters"] = {n: done[n][0] for n in filters if n in done}
+        write_json(out_dir / "summary.json", summary)
+        if progress:
+            progress(f"{name}: violations {entry['violations']}, min margin "
+                     f"{entry['min_margin_N']:.3f} N, episodes {entry['episodes']}")
+
+    try:
+        if jobs <= 1 or len(filters) <= 1:
+            for j, name in enumerate(filters):
+                if progress:
+                    progress(f"{name} (filter {j + 1}/{len(filters)}): running "
+                             f"{cfg.sim.duration:g} s at {1.0 / cfg.sim.dt:g} Hz")
+                finished(name, _filter_outputs(cfg, name, seed, out_dir, one_replay, progress))
+        else:
+            _run_parallel(cfg, filters, seed, out_dir, one_replay, progress, jobs, finished)
+        trajs = {n: done[n][1] for n in filters}
+        betas = {n: float(done[n][0]["beta"]) for n in filters if "beta" in done[n][0]}
         if len(trajs) > 1:
             plot_force(trajs, cfg.f_limit, out_dir / "compare_force.png", cfg.scenario)
             plot_margin(trajs, out_dir / "compare_margin.png", cfg.scenario)
@@ -243,6 +294,55 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
         raise
     _finish(summary, out_dir, t_start)
     return summary
+
+
+def _run_parallel(cfg: ScenarioConfig, filters: list[str], seed: int, out_dir: Path,
+                  one_replay: bool, progress: ProgressFn | None, jobs: int,
+                  finished: Callable[[str, Any], None]) -> None:
+    """The filters in ``jobs`` worker processes (spawned: no state shared with this one).
+
+    Each filter's run depends on the config and the seed alone, so the results are those of
+    the serial run; they are collected as they finish, and the workers' progress lines are
+    passed to ``progress`` here. An interrupt cancels what has not started and stops the
+    workers.
+    """
+    import concurrent.futures as cf
+    import multiprocessing
+    import queue as queue_mod
+
+    ctx = multiprocessing.get_context("spawn")
+    lines = ctx.Queue() if progress else None
+    order = _cost_order(cfg, filters)
+    if progress:
+        progress(f"{len(filters)} filters in {min(jobs, len(filters))} processes, started in "
+                 f"the order {', '.join(order)}")
+
+    def drain() -> None:
+        while lines is not None and progress is not None:
+            try:
+                progress(lines.get_nowait())
+            except queue_mod.Empty:
+                return
+
+    pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(filters)), mp_context=ctx,
+                                  initializer=_init_worker, initargs=(lines,))
+    try:
+        futures = {pool.submit(_filter_outputs, cfg, name, seed, out_dir, one_replay,
+                               _queue_progress if progress else None): name for name in order}
+        pending = set(futures)
+        while pending:
+            ready, pending = cf.wait(pending, timeout=0.25, return_when=cf.FIRST_COMPLETED)
+            drain()
+            for fut in sorted(ready, key=lambda f: order.index(futures[f])):
+                finished(futures[fut], fut.result())
+        drain()
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        procs = getattr(pool, "_processes", None) or {}
+        for proc in list(procs.values()):
+            proc.terminate()
+        raise
+    pool.shutdown(wait=True)
 
 
 def _finish(summary: dict[str, Any], out_dir: Path, t_start: float) -> None:

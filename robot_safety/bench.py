@@ -88,10 +88,15 @@ def run_bench(points: int = 300, steps: int = 2000, arm: bool = False,
             return f.filter(states[i % steps], float(u_noms[i % steps]))
 
         med, p99 = _time(step, steps)
-        solver = "exact" if filt.is_socp else ("proxsuite" if name != "none" else "-")
+        solver = "exact" if name != "none" else "-"
         rows.append(BenchRow(f"filter {name}", med, p99,
                              f"solver {solver}" + (f", {points} GP points" if filt.is_socp
                                                    else "")))
+        if name == "cbf":  # the QP on proxsuite, the selectable cross-checked backend
+            cfg_px = replace(cfg, filter=replace(cfg.filter, solver="proxsuite"))
+            f_px = make_filter(name, cfg_px, 1.0)
+            med, p99 = _time(partial(step, f=f_px), steps)
+            rows.append(BenchRow("filter cbf [proxsuite]", med, p99, "solver proxsuite"))
         if name == "gpracbf" and isinstance(filt, BarrierFilter):
             problems = [filt.build(states[i], float(u_noms[i])) for i in range(steps)]
             for backend in ("clarabel", "cvxpy"):

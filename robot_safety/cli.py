@@ -101,6 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     scenario_args(cmp_)
     cmp_.add_argument("--filters", type=_filters_arg, help="comma-separated (default: the "
                       "config's list, all six)")
+    cmp_.add_argument("--jobs", type=_bounded(int, 1, 256), help="filters run in this many "
+                      "processes at once, same results as one (default: one per core)")
     rep = sub.add_parser("replay", help="turn an arm trajectory.npz into a self-contained "
                          "HTML page", parents=[common])
     rep.add_argument("trajectory", type=Path)
@@ -183,6 +185,14 @@ def _cmd_list() -> int:
     return 0
 
 
+def _cores() -> int:
+    """The CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        return os.cpu_count() or 1
+
+
 def _cmd_scenario(args: argparse.Namespace) -> int:
     from robot_safety.report import format_table
     from robot_safety.runner import default_out_dir, run_scenario
@@ -195,9 +205,12 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     out = args.out or default_out_dir(cfg)
     print(f"{cfg.scenario} ({cfg.plant}, barrier={cfg.filter.barrier}): "
           f"{', '.join(filters)} -> {out}", flush=True)
+    jobs = 1
+    if args.command == "compare":
+        jobs = args.jobs or max(1, min(len(filters), _cores()))
     summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress,
                            overrides=args.overrides, command=["robot-safety", *args.argv],
-                           force=args.force)
+                           force=args.force, jobs=jobs)
     print(format_table(summary))
     print(f"wrote {out / 'summary.json'} and {out / 'report.html'}")
     broken = {n: e for n, e in summary["filters"].items() if e.get("diverged")}
@@ -247,7 +260,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"  {name:<8} violating runs {s['violating_runs']}/{s['runs']}, P(violation) "
               f"{s['p_violation']:.3f} [95% CI {lo:.3f}, {hi:.3f}], incomplete "
               f"{s['incomplete_runs']}")
-    print(f"wrote {out / 'runs.csv'} and {out / 'sweep.json'}")
+    print(f"wrote {out / 'runs.csv'}, {out / 'sweep.json'} and {out / 'sweep_report.html'}")
     return 0
 
 

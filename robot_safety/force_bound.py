@@ -102,6 +102,15 @@ class ForceLowerBound:
             return StaticBound(-x * kap, -kap, 0.0, kap)
         return StaticBound(-x * kap, -kap - x * dkap, -2.0 * dkap - x * ddkap, kap)
 
+    def at_state(self, x: float, xdot: float, mu: float, sd: float) -> float:
+        """:meth:`at_states` at one state ``(x, xdot)`` from the residual's ``mu`` and ``sd``."""
+        if not x > 0.0:
+            return 0.0
+        th = self.theta
+        out = (-(float(th[0]) * x + float(th[1]) * xdot) + mu
+               - self.beta * math.sqrt(sd * sd + self.floor2 * x * x))
+        return out if out < 0.0 else 0.0
+
     def at_states(self, S: np.ndarray, posterior: tuple[np.ndarray, np.ndarray] | None = None,
                   ) -> np.ndarray:
         """Lower bound of the force at full states ``S`` (M, 2) [N]; 0 out of contact.

@@ -84,12 +84,15 @@ def test_stiffness_slice_matches_predict_and_finite_differences(rng):
 
 
 def test_step_query_equals_the_separate_queries(rng):
+    """The step's fused query, with the full inverse, is the separate exact queries."""
     gp, _, _ = fitted_gp(rng)
     for x, v in ((0.004, 0.01), (0.012, -0.03), (-0.002, 0.02), (0.0, 0.0)):
-        sl, mu, sd = gp.query(x, v)
+        sl, mu, sd = gp.query(x, v, exact=True)
         ref = gp.stiffness_slice(max(x, 0.0))
         np.testing.assert_allclose(sl.mean, ref.mean, rtol=1e-10, atol=1e-9)
-        np.testing.assert_allclose(sl.var, ref.var, rtol=1e-8, atol=1e-9 * gp.amplitudes[0] ** 2)
+        # the variance's derivatives are forms in K^-1 (condition ~1e10 here): two correct
+        # evaluations that compute the correlations differently agree to ~1e-6 relative
+        np.testing.assert_allclose(sl.var, ref.var, rtol=1e-5, atol=1e-9 * gp.amplitudes[0] ** 2)
         m2, s2 = gp.predict_batch(np.array([[x, v]]))
         assert mu == pytest.approx(m2[0], rel=1e-10, abs=1e-12)
         assert sd**2 == pytest.approx(s2[0] ** 2, abs=1e-9 * (gp.amplitudes[0] * 0.01) ** 2)

@@ -174,7 +174,7 @@ class ForceBoundFilter(SafetyFilter):
         t = self.terms(meas, sl)
         v = meas.xdot
         g = t.dh0 / self.alpha1
-        pred = self.accel_gp.predict(np.array([meas.x, v]))
+        pred = self.accel_gp.predict((meas.x, v))
         m0, m1 = float(pred.mean[0]), float(pred.mean[1])
         a = (t.dh0 * v + t.ddh0 * v * v / self.alpha1 + g * (meas.f / self.mass + m0)
              + self.alpha2 * t.psi)
@@ -200,8 +200,7 @@ class ForceBoundFilter(SafetyFilter):
         except Exception as exc:  # a backend failure must not stop the robot: fall back
             log.warning("%s: solver failed (%s); applying the fallback input", self.name, exc)
             sol = finalize(prob, None, f"solver error: {type(exc).__name__}", "error", 0.0)
-        s = np.array([[meas.x, meas.xdot]])
-        f_bound = float(self.bound.at_states(s, (np.array([mu]), np.array([sd])))[0]) \
+        f_bound = self.bound.at_state(meas.x, meas.xdot, mu, sd) \
             - self.cfg.beta * self.sigma_x * abs(terms.dh0)
         return FilterOutput(u=sol.u, feasible=sol.feasible, h=terms.h0,
                             constraint=sol.constraint, gp_mu=mu, gp_sigma=sd,

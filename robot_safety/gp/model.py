@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 
-from robot_safety.gp.kernels import ADPKernel, SquaredExponential, se_correlation
+from robot_safety.gp.kernels import _D2_CUTOFF, ADPKernel, SquaredExponential
+from robot_safety.gp.lowrank import ProjectedPosterior
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,7 @@ class ADPGaussianProcess:
         self._L: np.ndarray = np.zeros((0, 0))
         self._alpha: np.ndarray = np.zeros(0)
         self._fast: tuple[np.ndarray, ...] | None = None
+        self._lowrank: ProjectedPosterior | None = None  # of the inputs and hyper-parameters
 
     # -- hyper-parameters ---------------------------------------------------------------
     def set_amplitudes(self, amplitudes: tuple[float, float]) -> None:
@@ -147,11 +149,13 @@ class ADPGaussianProcess:
         if n == 0:
             self._L = np.zeros((0, 0))
             self._alpha = np.zeros(0)
+            self._fast, self._lowrank = None, None
             return
         K = self.kernel.gram(self.S, self.U) + self.noise_std**2 * np.eye(n)
         self._L = robust_cholesky(K)
         self._alpha = self._solve(self.Z)
         self._fast = None
+        self._lowrank = None
 
     def _solve(self, rhs: np.ndarray) -> np.ndarray:
         if len(rhs) == 0:
@@ -179,36 +183,58 @@ class ADPGaussianProcess:
         self.Z = np.append(self.Z, z)
         self._alpha = self._solve(self.Z)
         self._fast = None
+        self._lowrank = None
 
     # -- inference ----------------------------------------------------------------------
+    @property
+    def lowrank(self) -> ProjectedPosterior:
+        """The projected posterior of the current data (:mod:`robot_safety.gp.lowrank`)."""
+        if self._lowrank is None:
+            self._lowrank = ProjectedPosterior(self.kernel.gram(self.S, self.U),
+                                               np.full(self.n_points, self.noise_std**2))
+        return self._lowrank
+
     def _prepare_fast(self) -> tuple[np.ndarray, ...]:
-        """Per-data constants of :meth:`predict`: scaled inputs, weights, inverse Gram."""
+        """Per-data constants of :meth:`predict`: the exponent map and the mean weights.
+
+        ``log r_i(s) = -|s_i / l|^2 / 2 + (s_i / l^2) . s - |s / l|^2 / 2`` is one (N, 3)
+        matrix times ``[1, s]``, so a query's correlations cost one product and one ``exp``.
+        """
         if self._fast is None:
             a1, a2 = self.amplitudes[0] ** 2, self.amplitudes[1] ** 2
-            Kinv = cho_solve((self._L, True), np.eye(self.n_points))
-            W = np.column_stack([np.full(self.n_points, a1), a2 * self.U])  # k_*Y^T = r * W
-            # quadratic forms of (18): k_*Y K^-1 k_*Y^T = (r W)^T Kinv (r W)
+            W = np.vstack([np.full(self.n_points, a1), a2 * self.U])  # k_*Y = r * W, (2, N)
+            inv_l2 = 1.0 / self.length_scales**2
+            H = np.column_stack([-0.5 * (self.S * self.S) @ inv_l2, self.S * inv_l2])
             G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
-            self._fast = (self.S / self.length_scales, W, W.T * self._alpha[None, :], Kinv, G)
+            self._fast = (np.ascontiguousarray(H), W, W * self._alpha[None, :], G, inv_l2)
         return self._fast
 
-    def predict(self, s: np.ndarray) -> GPPrediction:
+    def predict(self, s: np.ndarray | tuple[float, float], exact: bool = False,
+                ) -> GPPrediction:
         """Posterior of ``Delta(s, .)`` as an affine mean and a 2x2 variance factor.
 
-        Both ADP components share the SE correlation ``r(s*, X)``, so ``k_*Y^T = r * W`` with
-        ``W = [a_1^2, a_2^2 U]``; with ``K^-1`` kept per data set a query costs one correlation
-        row and one (N, N) x (N, 2) product.
+        Both ADP components share the SE correlation ``r(s*, X)``, so ``k_*Y = r * W`` with
+        ``W = [a_1^2, a_2^2 U]``. The mean is exact (``O(N)``). By default the variance is the
+        projected posterior's (:mod:`robot_safety.gp.lowrank`: never below the exact one, above
+        it by a bounded, negligible amount), ``O(N r)``; ``exact=True`` uses the full inverse
+        (``O(N^2)``), the reference the tests compare with.
         """
         if self.n_points == 0:
             G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
             return GPPrediction(np.zeros(2), _chol2(G))
-        S_scaled, W, Walpha, Kinv, G = self._prepare_fast()
-        d = S_scaled - s / self.length_scales
-        d2 = np.einsum("ij,ij->i", d, d)
-        r = se_correlation(d2)
+        H, W, Walpha, G, inv_l2 = self._prepare_fast()
+        s0, s1 = float(s[0]), float(s[1])
+        z = H @ np.array([1.0, s0, s1])
+        z -= 0.5 * (s0 * s0 * inv_l2[0] + s1 * s1 * inv_l2[1])
+        np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
+        r = np.exp(z)
         mean = Walpha @ r
-        Ks = r[:, None] * W
-        S = G - Ks.T @ (Kinv @ Ks)
+        Ks = W * r  # (2, N)
+        if exact:
+            Kinv = cho_solve((self._L, True), np.eye(self.n_points))
+            S = G - Ks @ Kinv @ Ks.T
+        else:
+            S = G - self.lowrank.gram(Ks)
         return GPPrediction(mean, _chol2(S))
 
     def predict_batch(self, S: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

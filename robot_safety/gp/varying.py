@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 
-from robot_safety.gp.kernels import se_correlation
+from robot_safety.gp.kernels import _D2_CUTOFF, se_correlation
+from robot_safety.gp.lowrank import ProjectedPosterior
 from robot_safety.gp.model import gaussian_log_likelihood, robust_cholesky
 
 
@@ -124,6 +125,8 @@ class VaryingCoefficientGP:
         self._L = np.zeros((0, 0))
         self._alpha = np.zeros(0)
         self._Kinv_cache: np.ndarray | None = None
+        self._query_cache: tuple[np.ndarray, ...] | None = None
+        self._lowrank: ProjectedPosterior | None = None
         self.set_amplitudes(amplitudes)
 
     # -- hyper-parameters and data --------------------------------------------------------
@@ -178,9 +181,11 @@ class VaryingCoefficientGP:
             raise ValueError(f"expected {self.n_points} targets, got {len(Z)}")
         self.Z = Z
         self._alpha = cho_solve((self._L, True), Z) if len(Z) else np.zeros(0)
+        self._query_cache = None
 
     def _refactor(self) -> None:
         n = self.n_points
+        self._query_cache, self._lowrank = None, None
         if n == 0:
             self._L, self._alpha, self._Kinv_cache = np.zeros((0, 0)), np.zeros(0), None
             return
@@ -243,36 +248,76 @@ class VaryingCoefficientGP:
         v2 = -2.0 * (float(c2 @ KC[:, 0]) + float(c1 @ KC[:, 1]))
         return StiffnessSlice(mean, np.array([max(v0, 0.0), v1, v2]))
 
-    def query(self, x: float, xdot: float) -> tuple[StiffnessSlice, float, float]:
-        """One control step's posterior, sharing one (N, N) x (N, 3) product.
+    @property
+    def lowrank(self) -> ProjectedPosterior:
+        """The projected posterior of the current data (:mod:`robot_safety.gp.lowrank`)."""
+        if self._lowrank is None:
+            self._lowrank = ProjectedPosterior(self.covariance(self.S, self.S), self._noise_var)
+        return self._lowrank
+
+    def _query_constants(self) -> tuple[np.ndarray, ...]:
+        """Per-data constants of :meth:`query` (built on first use after a data change).
+
+        Both correlations a query needs, ``rho(s_i; max(x, 0), 0)`` and ``rho(s_i; x, xdot)``,
+        have exponents affine in ``phi = [1, x_s, x, xdot, -x_s^2 / 2 l_x^2, -x^2 / 2 l_x^2 -
+        xdot^2 / 2 l_v^2]``: one (2N, 6) product. The covariance rows ``c_0, c_1, c_2`` (the
+        stiffness slice and its ``x``-derivatives) and ``k`` (the full state) are the
+        correlations times ``w_i = a_1^2 x_i``, ``(x_i - x_s) / l_x^2`` and ``[x, xdot]``.
+        """
+        if self._query_cache is None:
+            n = self.n_points
+            a1, a2 = self.amplitudes
+            lx, lv = self.length_scales
+            X, V = self.S[:, 0], self.S[:, 1]
+            base = -0.5 * (X / lx) ** 2 - 0.5 * (V / lv) ** 2
+            Xl, Vl = X / lx**2, V / lv**2
+            z0, one = np.zeros(n), np.ones(n)
+            H = np.vstack([np.column_stack([base, Xl, z0, z0, one, z0]),
+                           np.column_stack([base, z0, Xl, Vl, z0, one])])
+            w = a1 * a1 * X
+            WV = np.vstack([w, a2 * a2 * V])  # k's weights: [x, xdot] @ WV
+            self._query_cache = (np.ascontiguousarray(H), w, Xl, WV, np.empty((4, n)),
+                                 self._alpha)
+        return self._query_cache
+
+    def query(self, x: float, xdot: float, exact: bool = False,
+              ) -> tuple[StiffnessSlice, float, float]:
+        """One control step's posterior: a handful of products over the data.
 
         Returns :meth:`stiffness_slice` at ``(max(x, 0), 0)`` and the residual's mean and
-        standard deviation at ``(x, xdot)``.
+        standard deviation at ``(x, xdot)``. The means are exact. By default the variances are
+        the projected posterior's (:mod:`robot_safety.gp.lowrank`: never below the exact ones,
+        above them by a bounded, negligible amount), the variance's derivatives from the same
+        matrix so that they are those of one smooth function; ``exact=True`` uses the full
+        inverse (the reference of the tests).
         """
         a1, a2 = self.amplitudes
         prior = (a1 * x) ** 2 + (a2 * xdot) ** 2
         if self.n_points == 0:
             return (StiffnessSlice(np.zeros(3), np.array([a1 * a1, 0.0, 0.0])), 0.0,
                     math.sqrt(prior))
+        H, w, Xl, WV, C, alpha = self._query_constants()
         lx, lv = self.length_scales
-        X, V = self.S[:, 0], self.S[:, 1]
-        xs = max(x, 0.0)
-        dx = xs - X
-        rho0 = se_correlation((dx / lx) ** 2 + (V / lv) ** 2)
-        rho = se_correlation(((x - X) / lx) ** 2 + ((xdot - V) / lv) ** 2)
-        c0 = (a1 * a1 * X) * rho0
-        c1 = c0 * (-dx / lx**2)
-        c2 = c0 * (dx * dx / lx**4 - 1.0 / lx**2)
-        k = (a1 * a1 * x * X + a2 * a2 * xdot * V) * rho
-        C = np.column_stack([c0, c1, k])
-        KC = self._Kinv @ C
-        alpha = self._alpha
-        mean = np.array([c0 @ alpha, c1 @ alpha, c2 @ alpha])
-        v0 = a1 * a1 - float(c0 @ KC[:, 0])
-        v1 = -2.0 * float(c1 @ KC[:, 0])
-        v2 = -2.0 * (float(c2 @ KC[:, 0]) + float(c1 @ KC[:, 1]))
-        var = prior - float(k @ KC[:, 2])
-        return (StiffnessSlice(mean, np.array([max(v0, 0.0), v1, v2])), float(k @ alpha),
+        xs = x if x > 0.0 else 0.0
+        n = self.n_points
+        z = H @ np.array([1.0, xs, x, xdot, -0.5 * xs * xs / lx**2,
+                          -0.5 * (x * x / lx**2 + xdot * xdot / lv**2)])
+        np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
+        rho = np.exp(z).reshape(2, n)
+        c0, c1, c2, k = C
+        np.multiply(w, rho[0], out=c0)
+        g = Xl - xs / lx**2  # -(x_s - x_i) / l_x^2
+        np.multiply(c0, g, out=c1)
+        np.multiply(c1, g, out=c2)
+        c2 -= c0 * (1.0 / lx**2)
+        np.multiply(np.array([x, xdot]) @ WV, rho[1], out=k)
+        m = C @ alpha  # c_0, c_1, c_2, k . alpha: exact
+        G = C @ (self._Kinv @ C.T) if exact else self.lowrank.gram(C)
+        v0 = a1 * a1 - float(G[0, 0])
+        v1 = -2.0 * float(G[1, 0])
+        v2 = -2.0 * (float(G[2, 0]) + float(G[1, 1]))
+        var = prior - float(G[3, 3])
+        return (StiffnessSlice(m[:3].copy(), np.array([max(v0, 0.0), v1, v2])), float(m[3]),
                 math.sqrt(max(var, 0.0)))
 
     # -- hyper-parameter fitting ----------------------------------------------------------

@@ -1,8 +1,9 @@
 """Solver backends for the scalar safety problem; one module per backend.
 
-``make_solver(name, is_socp)`` returns a callable ``problem -> Solution``. ``auto`` picks
-proxsuite for the QP filters and the exact closed form for the SOCP filters (cross-checked
-against Clarabel and cvxpy in the tests).
+``make_solver(name, is_socp)`` returns a callable ``problem -> Solution``. ``auto`` picks the
+exact closed form for every filter: the one-variable QP's minimiser is ``u_nom`` clipped into an
+interval, the single-cone SOCP's the same with the interval's ends from a quadratic (cross-checked
+against proxsuite, Clarabel and cvxpy in the tests, which stay selectable backends).
 """
 
 from __future__ import annotations
@@ -70,13 +71,13 @@ def solver_names() -> tuple[str, ...]:
 
 
 def make_solver(name: str, is_socp: bool) -> SolverFn:
-    """A solve function for backend ``name`` (``auto``: proxsuite for a QP, exact for an SOCP).
+    """A solve function for backend ``name`` (``auto``: the exact closed form).
 
     Raises:
         ValueError: unknown name, or a QP-only backend asked to solve an SOCP filter.
     """
     if name == "auto":
-        name = "exact" if is_socp else "proxsuite"
+        name = "exact"
     entry = SOLVERS.get(name)
     if entry is None:
         raise ValueError(f"unknown solver '{name}' (allowed: {', '.join(solver_names())})")

@@ -59,7 +59,7 @@ def test_adp_fast_prediction_against_exact(rng):
     for _ in range(200):
         s = np.array([rng.uniform(-0.002, 0.02), rng.normal(0.0, 0.03)])
         fast, ref = gp.predict(s), gp.predict(s, exact=True)
-        np.testing.assert_allclose(fast.mean, ref.mean, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(fast.mean, ref.mean, rtol=1e-9, atol=1e-15)  # summed apart
         S_fast, S_ref = fast.chol.T @ fast.chol, ref.chol.T @ ref.chol
         D = S_fast - S_ref
         # never over-confident: S_fast - S_exact is PSD (up to the round-off of the

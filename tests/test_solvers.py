@@ -89,3 +89,18 @@ def test_missing_backend_names_the_install_command():
     with pytest.raises(SolverUnavailableError, match="pip install clarabel"):
         require_backend(None, "clarabel")
     require_backend(object(), "clarabel")  # present: no error
+
+
+def test_closed_form_fallback_maximises_the_constraint(rng):
+    """The most-safe input (closed form) against a dense grid, full-rank and rank-one cones."""
+    for i in range(400):
+        R = rng.normal(size=(2, 2)) * rng.uniform(0.0, 3.0)
+        if i % 4 == 0:
+            R[1] = 0.0  # rank one: sigma(u) has a kink, the maximiser may sit on it
+        p = ScalarSafetyProblem(u_nom=rng.normal() * 8, a=rng.normal() * 20, b=rng.normal() * 3,
+                                u_min=-10.0, u_max=10.0, beta=rng.uniform(0.1, 3.0), R=R)
+        u = fallback_input(p)
+        assert p.u_min <= u <= p.u_max
+        grid = np.linspace(p.u_min, p.u_max, 4001)
+        best = max(p.constraint(float(x)) for x in grid)
+        assert p.constraint(u) >= best - 1e-7 * p.scale()

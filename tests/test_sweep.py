@@ -7,6 +7,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -224,3 +225,51 @@ def test_cli_bad_dist_is_one_line_exit_2(tmp_path):
     assert r.stderr.strip().splitlines() == [
         "robot-safety: error: --vary contact.true.n: uniform(a, b) needs a < b, got 1.5,0.9"]
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.slow
+def test_a_sweep_joins_a_running_cluster(tmp_path):
+    """``--address``: a head started with ``ray start --head`` (token authentication, as Ray
+    2.6x requires) runs the tasks; the command leaves the cluster running, the test stops it."""
+    pytest.importorskip("ray")
+    import os
+    import secrets
+    import shutil
+    import signal
+    import socket
+    import time
+
+    ray_cli = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(16)}
+    head = subprocess.Popen(
+        [ray_cli, "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
+         "--include-dashboard=false", "--node-ip-address=127.0.0.1",
+         f"--temp-dir={tmp_path / 'ray'}"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        address = f"127.0.0.1:{port}"
+        deadline = time.monotonic() + 90
+        while subprocess.run([ray_cli, "status", f"--address={address}"], env=env,
+                             capture_output=True).returncode != 0:
+            assert head.poll() is None, "ray start --head exited"
+            assert time.monotonic() < deadline, "the head did not come up in 90 s"
+            time.sleep(1.0)
+        out = tmp_path / "study"
+        r = subprocess.run([sys.executable, "-m", "robot_safety", "sweep", "paper_case2",
+                            "--filters", "cbf", "--runs", "3", "--seed", "2", "--set",
+                            "sim.duration=0.3", "--out", str(out), "--address", address],
+                           env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        rows = _rows(out)
+        assert sorted(int(row["run"]) for row in rows) == [0, 1, 2]
+        assert json.loads((out / "sweep.json").read_text())["filters"]["cbf"]["runs"] == 3
+        assert head.poll() is None  # the command did not stop a cluster it did not start
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)

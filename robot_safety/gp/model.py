@@ -195,18 +195,22 @@ class ADPGaussianProcess:
         return self._lowrank
 
     def _prepare_fast(self) -> tuple[np.ndarray, ...]:
-        """Per-data constants of :meth:`predict`: the exponent map and the mean weights.
+        """Per-data constants of :meth:`predict`: the exponent map and the weights.
 
-        ``log r_i(s) = -|s_i / l|^2 / 2 + (s_i / l^2) . s - |s / l|^2 / 2`` is one (N, 3)
-        matrix times ``[1, s]``, so a query's correlations cost one product and one ``exp``.
+        ``log r_i(s) = -|s_i / l|^2 / 2 + (s_i / l^2) . s - |s / l|^2 / 2`` is one (N, 4)
+        matrix times ``[1, s, -|s / l|^2 / 2]``; the projected posterior's factor gets the
+        weights ``alpha`` as one more column, so one product gives the variance's projections
+        and the mean.
         """
         if self._fast is None:
             a1, a2 = self.amplitudes[0] ** 2, self.amplitudes[1] ** 2
             W = np.vstack([np.full(self.n_points, a1), a2 * self.U])  # k_*Y = r * W, (2, N)
             inv_l2 = 1.0 / self.length_scales**2
-            H = np.column_stack([-0.5 * (self.S * self.S) @ inv_l2, self.S * inv_l2])
+            H = np.column_stack([-0.5 * (self.S * self.S) @ inv_l2, self.S * inv_l2,
+                                 np.ones(self.n_points)])
             G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
-            self._fast = (np.ascontiguousarray(H), W, W * self._alpha[None, :], G, inv_l2)
+            FA = np.hstack([self.lowrank.factor, self._alpha[:, None]])
+            self._fast = (np.ascontiguousarray(H), W, FA, G, inv_l2)
         return self._fast
 
     def predict(self, s: np.ndarray | tuple[float, float], exact: bool = False,
@@ -214,28 +218,26 @@ class ADPGaussianProcess:
         """Posterior of ``Delta(s, .)`` as an affine mean and a 2x2 variance factor.
 
         Both ADP components share the SE correlation ``r(s*, X)``, so ``k_*Y = r * W`` with
-        ``W = [a_1^2, a_2^2 U]``. The mean is exact (``O(N)``). By default the variance is the
-        projected posterior's (:mod:`robot_safety.gp.lowrank`: never below the exact one, above
-        it by a bounded, negligible amount), ``O(N r)``; ``exact=True`` uses the full inverse
+        ``W = [a_1^2, a_2^2 U]``. The mean is exact. By default the variance is the projected
+        posterior's (:mod:`robot_safety.gp.lowrank`: never below the exact one, above it by a
+        bounded, negligible amount), ``O(N r)``; ``exact=True`` uses the full inverse
         (``O(N^2)``), the reference the tests compare with.
         """
         if self.n_points == 0:
             G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
             return GPPrediction(np.zeros(2), _chol2(G))
-        H, W, Walpha, G, inv_l2 = self._prepare_fast()
+        H, W, FA, G, inv_l2 = self._prepare_fast()
         s0, s1 = float(s[0]), float(s[1])
-        z = H @ np.array([1.0, s0, s1])
-        z -= 0.5 * (s0 * s0 * inv_l2[0] + s1 * s1 * inv_l2[1])
+        z = H @ np.array([1.0, s0, s1, -0.5 * (s0 * s0 * inv_l2[0] + s1 * s1 * inv_l2[1])])
         np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
-        r = np.exp(z)
-        mean = Walpha @ r
-        Ks = W * r  # (2, N)
+        np.exp(z, out=z)
+        Ks = W * z  # (2, N): k_*Y
         if exact:
             Kinv = cho_solve((self._L, True), np.eye(self.n_points))
-            S = G - Ks @ Kinv @ Ks.T
-        else:
-            S = G - self.lowrank.gram(Ks)
-        return GPPrediction(mean, _chol2(S))
+            return GPPrediction(Ks @ self._alpha, _chol2(G - Ks @ Kinv @ Ks.T))
+        PA = Ks @ FA  # (2, r + 1): projections and the mean
+        P = PA[:, :-1]
+        return GPPrediction(PA[:, -1], _chol2(G - P @ P.T))
 
     def predict_batch(self, S: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation at many ``(s_i, u_i)``, shapes (M,), (M,)."""

@@ -255,34 +255,42 @@ class VaryingCoefficientGP:
             self._lowrank = ProjectedPosterior(self.covariance(self.S, self.S), self._noise_var)
         return self._lowrank
 
-    def _query_constants(self) -> tuple[np.ndarray, ...]:
+    def _query_constants(self) -> tuple[object, ...]:
         """Per-data constants of :meth:`query` (built on first use after a data change).
 
-        Both correlations a query needs, ``rho(s_i; max(x, 0), 0)`` and ``rho(s_i; x, xdot)``,
-        have exponents affine in ``phi = [1, x_s, x, xdot, -x_s^2 / 2 l_x^2, -x^2 / 2 l_x^2 -
-        xdot^2 / 2 l_v^2]``: one (2N, 6) product. The covariance rows ``c_0, c_1, c_2`` (the
-        stiffness slice and its ``x``-derivatives) and ``k`` (the full state) are the
-        correlations times ``w_i = a_1^2 x_i``, ``(x_i - x_s) / l_x^2`` and ``[x, xdot]``.
+        The covariance rows a query needs, ``c_0, c_1, c_2`` (the stiffness slice at
+        ``x_s = max(x, 0)`` and its ``x``-derivatives) and ``k`` (the full state ``(x, xdot)``),
+        are each a correlation times a polynomial. The exponents are affine in ``phi = [1, x_s,
+        x, xdot, -x_s^2 / 2 l_x^2, -x^2 / 2 l_x^2 - xdot^2 / 2 l_v^2]``, the polynomials in
+        ``psi = [1, t, t^2, x, xdot]`` with ``t = x_s / l_x^2``: with ``w_i = a_1^2 x_i`` and
+        ``g_i = x_i / l_x^2 - t``, ``c_0 = w rho_0``, ``c_1 = w g rho_0``, ``c_2 = w (g^2 -
+        1 / l_x^2) rho_0`` and ``k = (a_1^2 x x_i + a_2^2 xdot xdot_i) rho``. Both are one
+        (2, 11) x (11, 4N) product.
         """
         if self._query_cache is None:
             n = self.n_points
             a1, a2 = self.amplitudes
-            lx, lv = self.length_scales
+            lx, lv = (float(v) for v in self.length_scales)
             X, V = self.S[:, 0], self.S[:, 1]
             base = -0.5 * (X / lx) ** 2 - 0.5 * (V / lv) ** 2
             Xl, Vl = X / lx**2, V / lv**2
             z0, one = np.zeros(n), np.ones(n)
-            H = np.vstack([np.column_stack([base, Xl, z0, z0, one, z0]),
-                           np.column_stack([base, z0, Xl, Vl, z0, one])])
             w = a1 * a1 * X
-            WV = np.vstack([w, a2 * a2 * V])  # k's weights: [x, xdot] @ WV
-            self._query_cache = (np.ascontiguousarray(H), w, Xl, WV, np.empty((4, n)),
-                                 self._alpha)
+            slice_exp = [base, Xl, z0, z0, one, z0]
+            full_exp = [base, z0, Xl, Vl, z0, one]
+            rows = [slice_exp + [w, z0, z0, z0, z0],
+                    slice_exp + [w * Xl, -w, z0, z0, z0],
+                    slice_exp + [w * (Xl * Xl - 1.0 / lx**2), -2.0 * w * Xl, w, z0, z0],
+                    full_exp + [z0, z0, z0, w, a2 * a2 * V]]
+            M = np.hstack([np.vstack(r) for r in rows])  # (11, 4N)
+            FA = np.hstack([self.lowrank.factor, self._alpha[:, None]])  # projections | mean
+            self._query_cache = (M, np.empty((2, 4 * n)), FA, n,
+                                 1.0 / lx**2, 1.0 / lv**2, a1 * a1, a2 * a2)
         return self._query_cache
 
     def query(self, x: float, xdot: float, exact: bool = False,
               ) -> tuple[StiffnessSlice, float, float]:
-        """One control step's posterior: a handful of products over the data.
+        """One control step's posterior: one (2, 11) x (11, 4N) product and its forms.
 
         Returns :meth:`stiffness_slice` at ``(max(x, 0), 0)`` and the residual's mean and
         standard deviation at ``(x, xdot)``. The means are exact. By default the variances are
@@ -291,34 +299,34 @@ class VaryingCoefficientGP:
         matrix so that they are those of one smooth function; ``exact=True`` uses the full
         inverse (the reference of the tests).
         """
-        a1, a2 = self.amplitudes
-        prior = (a1 * x) ** 2 + (a2 * xdot) ** 2
         if self.n_points == 0:
+            a1, a2 = self.amplitudes
             return (StiffnessSlice(np.zeros(3), np.array([a1 * a1, 0.0, 0.0])), 0.0,
-                    math.sqrt(prior))
-        H, w, Xl, WV, C, alpha = self._query_constants()
-        lx, lv = self.length_scales
+                    math.sqrt((a1 * x) ** 2 + (a2 * xdot) ** 2))
+        M, out, FA, n, il2, iv2, a1s, a2s = self._query_constants()  # type: ignore[misc]
         xs = x if x > 0.0 else 0.0
-        n = self.n_points
-        z = H @ np.array([1.0, xs, x, xdot, -0.5 * xs * xs / lx**2,
-                          -0.5 * (x * x / lx**2 + xdot * xdot / lv**2)])
+        t = xs * il2
+        np.dot(np.array([[1.0, xs, x, xdot, -0.5 * xs * xs * il2,
+                          -0.5 * (x * x * il2 + xdot * xdot * iv2), 0.0, 0.0, 0.0, 0.0, 0.0],
+                         [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, t, t * t, x, xdot]]), M, out=out)
+        z = out[0]
         np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
-        rho = np.exp(z).reshape(2, n)
-        c0, c1, c2, k = C
-        np.multiply(w, rho[0], out=c0)
-        g = Xl - xs / lx**2  # -(x_s - x_i) / l_x^2
-        np.multiply(c0, g, out=c1)
-        np.multiply(c1, g, out=c2)
-        c2 -= c0 * (1.0 / lx**2)
-        np.multiply(np.array([x, xdot]) @ WV, rho[1], out=k)
-        m = C @ alpha  # c_0, c_1, c_2, k . alpha: exact
-        G = C @ (self._Kinv @ C.T) if exact else self.lowrank.gram(C)
-        v0 = a1 * a1 - float(G[0, 0])
-        v1 = -2.0 * float(G[1, 0])
-        v2 = -2.0 * (float(G[2, 0]) + float(G[1, 1]))
-        var = prior - float(G[3, 3])
-        return (StiffnessSlice(m[:3].copy(), np.array([max(v0, 0.0), v1, v2])), float(m[3]),
-                math.sqrt(max(var, 0.0)))
+        np.exp(z, out=z)
+        C = np.multiply(z, out[1]).reshape(4, n)  # rows c_0, c_1, c_2, k
+        if exact:
+            m = C @ self._alpha  # exact means: c_0, c_1, c_2, k . alpha
+            G = C @ (self._Kinv @ C.T)
+        else:
+            PA = C @ FA  # (4, r + 1): the projections, and the exact means in the last column
+            m = PA[:, -1]
+            P = PA[:, :-1]
+            G = P @ P.T
+        v0 = a1s - float(G[0, 0])
+        var = a1s * x * x + a2s * xdot * xdot - float(G[3, 3])
+        return (StiffnessSlice(m[:3].copy(), np.array([v0 if v0 > 0.0 else 0.0,
+                                                 -2.0 * float(G[1, 0]),
+                                                 -2.0 * (float(G[2, 0]) + float(G[1, 1]))])),
+                float(m[3]), math.sqrt(var) if var > 0.0 else 0.0)
 
     # -- hyper-parameter fitting ----------------------------------------------------------
     def log_marginal_likelihood(self) -> float:

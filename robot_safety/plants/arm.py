@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dposv
 
 from robot_safety.config import ArmConfig, ModelErrorConfig, ScenarioConfig
 from robot_safety.contact import check_integrable, make_contact_law
@@ -161,6 +162,10 @@ class ArmPlant(AxisPlant):
         self._v_max = np.array(self._model.velocityLimit, dtype=float)  # [rad/s]
         self._q_lower = np.array(self._model.lowerPositionLimit, dtype=float)  # [rad]
         self._q_upper = np.array(self._model.upperPositionLimit, dtype=float)  # [rad]
+        # one comparison screens a measurement [q_m, v_m]: |z - mid| <= slack (NaN fails)
+        self._z_mid = np.concatenate([0.5 * (self._q_lower + self._q_upper), np.zeros(self._nv)])
+        self._z_slack = np.concatenate([0.5 * (self._q_upper - self._q_lower) + 1.0,
+                                        10.0 * self._v_max])
 
         model_rng = np.random.default_rng(pc.model_error_seed)
         self._model_hat = perturbed_model(self._model, err, model_rng)
@@ -220,6 +225,7 @@ class ArmPlant(AxisPlant):
         self._kp_pose, self._kd_pose = pc.kp_pose, pc.kd_pose
         self._kp_posture, self._kd_posture = pc.kp_posture, pc.kd_posture
         self._damping_6 = JACOBIAN_DAMPING * np.eye(6)
+        self._jjt = np.empty((6, 6))  # J J^T + lambda^2 I, factored in place each step
         self._zeros_nv = np.zeros(self._nv)
         self._a_task = np.zeros(6)
 
@@ -235,7 +241,8 @@ class ArmPlant(AxisPlant):
         """
         self._rng = rng
         self._faults.reset(rng)
-        self._q_m, self._v_m = self._q0.copy(), np.zeros(self._nv)
+        self._z_m = np.concatenate([self._q0, np.zeros(self._nv)])
+        self._q_m, self._v_m = self._z_m[:self._nv], self._z_m[self._nv:]
         self._q = self._q0.copy()
         self._v = np.zeros(self._nv)
         self._tau = np.zeros(self._nv)
@@ -261,7 +268,7 @@ class ArmPlant(AxisPlant):
         """
         tau = self._inner_loop((u + self._f_meas) / self.mass)
         tau_max = self._tau_max
-        if np.any(np.abs(tau) > tau_max):
+        if (np.abs(tau) > tau_max).any():
             self._saturated_steps += 1
             tau = np.clip(tau, -tau_max, tau_max)
         if self._faults.torque_scale != 1.0:  # an actuator gain error the controller ignores
@@ -280,7 +287,7 @@ class ArmPlant(AxisPlant):
             self._q = pin.integrate(model, self._q, h * self._v)
             at_stop = self._end_stops()
             self._true_kinematics()
-        if np.any(np.abs(self._v) > self._v_max):
+        if (np.abs(self._v) > self._v_max).any():
             self._velocity_steps += 1
         if at_stop:
             self._position_limit_steps += 1
@@ -324,7 +331,7 @@ class ArmPlant(AxisPlant):
         """
         q, v = self._q, self._v
         low, high = q < self._q_lower, q > self._q_upper
-        if not (np.any(low) or np.any(high)):
+        if not (low.any() or high.any()):
             return False
         self._q = np.clip(q, self._q_lower, self._q_upper)
         self._v = np.where((low & (v < 0.0)) | (high & (v > 0.0)), 0.0, v)
@@ -335,6 +342,8 @@ class ArmPlant(AxisPlant):
         failed = super().measurement_fault()
         if failed is not None:
             return failed
+        if (np.abs(self._z_m - self._z_mid) <= self._z_slack).all():
+            return None  # the usual case, in one pass
         q_m, v_m = self._q_m, self._v_m
         if not (np.all(np.isfinite(q_m)) and np.all(np.isfinite(v_m))):
             return "measured joint positions or velocities are non-finite"
@@ -346,8 +355,9 @@ class ArmPlant(AxisPlant):
 
     def divergence(self) -> str | None:
         """The axis checks of :class:`AxisPlant`, plus finite joint positions and velocities."""
-        if not (np.all(np.isfinite(self._q)) and np.all(np.isfinite(self._v))):
-            return "joint positions or velocities are non-finite"
+        if not math.isfinite(float(np.add.reduce(self._q)) + float(np.add.reduce(self._v))):
+            if not (np.all(np.isfinite(self._q)) and np.all(np.isfinite(self._v))):
+                return "joint positions or velocities are non-finite"
         return super().divergence()
 
     # ------------------------------------------------------------------ extra queries
@@ -402,12 +412,13 @@ class ArmPlant(AxisPlant):
         """Sample the sensors and evaluate the controller's kinematics at the measurement."""
         nv = self._nv
         noise = self._noise_std * self._rng.standard_normal(2 * nv + 1)
-        q_m = self._q + noise[:nv]
-        v_m = self._v + noise[nv:2 * nv]
+        z_m = np.concatenate((self._q, self._v))
+        z_m += noise[:2 * nv]
+        q_m, v_m = z_m[:nv], z_m[nv:]  # views of this step's own array
         faults = self._faults
         if faults.injects and faults.joint_dropout():  # the encoders drop out: hold
             faults.reject()
-            q_m, v_m = self._q_m, self._v_m
+            q_m, v_m, z_m = self._q_m, self._v_m, self._z_m
         self._f_meas = faults.guard_force(faults.corrupt_force(self._f_c + float(noise[2 * nv])))
         model, data, fid = self._model_hat, self._data_hat, self._fid
         pin.forwardKinematics(model, data, q_m, v_m, self._zeros_nv)  # a = drift (qdd = 0)
@@ -418,10 +429,19 @@ class ArmPlant(AxisPlant):
         oMf = data.oMf[fid]
         self._p_hat = oMf.translation.copy()
         self._R_hat = oMf.rotation.copy()
-        self._q_m, self._v_m = q_m, v_m
+        self._q_m, self._v_m, self._z_m = q_m, v_m, z_m
         n = self._normal_in_world
         self._meas = AxisState(self._n_dot_p_surface - float(n @ self._p_hat),
                                -float(n @ self._twist_hat[:3]), self._f_meas)
+
+    def _task_solve(self, jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """``(J J^T + lambda^2 I)^-1 rhs`` by Cholesky (LAPACK ``dposv``) in a kept buffer."""
+        A = np.dot(jac, jac.T, out=self._jjt)
+        A.flat[::7] += JACOBIAN_DAMPING
+        _, sol, info = dposv(A, rhs, lower=1, overwrite_a=1)
+        if info != 0:  # not positive definite (cannot happen with the damping): LU instead
+            return np.linalg.solve(jac @ jac.T + self._damping_6, rhs)
+        return sol
 
     def _inner_loop(self, y: float) -> np.ndarray:
         """Inverse-dynamics torque (nv,) [N m] realising penetration acceleration ``y`` [m/s^2]."""
@@ -435,6 +455,6 @@ class ArmPlant(AxisPlant):
         q_m, v_m, jac = self._q_m, self._v_m, self._jac_hat
         qdd_posture = self._kp_posture * (self._q0 - q_m) - self._kd_posture * v_m
         rhs = a_task - self._drift_hat - jac @ qdd_posture
-        qdd = qdd_posture + jac.T @ np.linalg.solve(jac @ jac.T + self._damping_6, rhs)
+        qdd = qdd_posture + jac.T @ self._task_solve(jac, rhs)
         tau = pin.rnea(self._model_hat, self._data_hat, q_m, v_m, qdd)
         return tau + self._f_meas * (jac[:3].T @ n)

@@ -44,6 +44,9 @@ def axis_problem(s: AxisState, prefix: str, max_force: float = math.inf) -> str 
         prefix: word before each signal's name in the message (e.g. ``"measured "``).
         max_force: largest plausible |force| [N].
     """
+    if (abs(s.x) <= MAX_ABS_PENETRATION and abs(s.xdot) <= MAX_ABS_RATE
+            and abs(s.f) <= max_force):  # the usual case: one comparison each (NaN fails)
+        return None
     for name, value, bound in (("penetration x", s.x, MAX_ABS_PENETRATION),
                                ("penetration rate xdot", s.xdot, MAX_ABS_RATE),
                                ("contact force f_c", s.f, max_force)):

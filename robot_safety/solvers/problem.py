@@ -93,34 +93,27 @@ FEAS_TOL = 1e-7
 def fallback_input(p: ScalarSafetyProblem) -> float:
     """The documented fallback for an infeasible step: the most-safe input.
 
-    It is the input in ``[u_min, u_max]`` that maximises the constraint's left side (concave,
-    so the maximiser is unique).
-
-    For a QP the maximiser is a bound; for the SOCP a golden-section search on the concave
-    function (only reached on infeasible steps).
+    It is the input in ``[u_min, u_max]`` that maximises the constraint's left side
+    ``g(u) = a + b u - beta |R [1, u]|`` (concave, so the maximiser is unique), in closed form.
+    For a QP it is a bound. For the cone write ``beta^2 R^T R = [[q00, q01], [q01, q11]]``,
+    ``w = q11 u + q01`` and ``D = q00 - q01^2 / q11 >= 0``, so ``beta sigma(u) = (D + w^2 /
+    q11)^1/2``; ``g'(u) = 0`` at ``w = b (D / (1 - b^2 / q11))^1/2`` when ``b^2 < q11``
+    (otherwise ``g`` is monotone and the maximiser is a bound), clipped into the bounds.
     """
     if p.is_qp:
         return p.u_max if p.b > 0.0 else p.u_min
-    lo, hi = p.u_min, p.u_max
-    inv = (math.sqrt(5.0) - 1.0) / 2.0
-    c, d = hi - inv * (hi - lo), lo + inv * (hi - lo)
-    fc, fd = p.constraint(c), p.constraint(d)
-    for _ in range(100):
-        if fc > fd:
-            hi, d, fd = d, c, fc
-            c = hi - inv * (hi - lo)
-            fc = p.constraint(c)
-        else:
-            lo, c, fc = c, d, fd
-            d = lo + inv * (hi - lo)
-            fd = p.constraint(d)
-        if hi - lo < 1e-12 * (1.0 + abs(lo) + abs(hi)):
-            break
-    u = 0.5 * (lo + hi)
-    for end in (p.u_min, p.u_max):  # the maximiser may sit on a bound
-        if p.constraint(end) > p.constraint(u):
-            u = end
-    return u
+    r00, r01, r10, r11 = p._r  # type: ignore[attr-defined]
+    b2 = p.beta * p.beta
+    q01 = b2 * (r00 * r01 + r10 * r11)
+    q11 = b2 * (r01 * r01 + r11 * r11)
+    b = p.b
+    candidates = [p.u_min, p.u_max]
+    if q11 > 0.0 and b * b < q11:
+        q00 = b2 * (r00 * r00 + r10 * r10)
+        D = max(q00 - q01 * q01 / q11, 0.0)
+        w = b * math.sqrt(D / (1.0 - b * b / q11))
+        candidates.append(min(max((w - q01) / q11, p.u_min), p.u_max))
+    return max(candidates, key=p.constraint)  # the endpoints guard the round-off
 
 
 def finalize(p: ScalarSafetyProblem, u: float | None, status: str, solver: str,

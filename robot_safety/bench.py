@@ -74,7 +74,15 @@ def _force_bound_data(points: int, rng: np.random.Generator) -> tuple[np.ndarray
 
 def run_bench(points: int = 300, steps: int = 2000, arm: bool = False,
               cfg: ScenarioConfig | None = None) -> list[BenchRow]:
-    """Run the benchmark and return its rows."""
+    """Run the benchmark and return its rows (on one BLAS thread, as a filter's run is)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run_bench(points, steps, arm, cfg)
+
+
+def _run_bench(points: int, steps: int, arm: bool, cfg: ScenarioConfig | None,
+               ) -> list[BenchRow]:
     cfg = cfg or load_config("paper_case2")
     rng = np.random.default_rng(0)
     states = _states(steps, rng)

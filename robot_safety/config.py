@@ -137,7 +137,8 @@ class FilterConfig:
     u_max: float = _f(50.0, doc="input upper bound [N]")
     solver: str = _f("auto", choices=lambda: ("auto", *_registered("robot_safety.solvers",
                                                                    "SOLVERS")),
-                     doc="auto: proxsuite for QPs, the exact closed form for SOCPs "
+                     doc="auto: the exact closed form (QP and SOCP); proxsuite (QP only), "
+                     "clarabel and cvxpy are cross-checked alternatives "
                      "(robot_safety.solvers.SOLVERS)")
 
 

@@ -179,10 +179,10 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
     seed = cfg.seed if seed is None else seed
     validate_scenario(cfg, filters)
     check_out_dir(out_dir, force)
-    with locked_out_dir(out_dir):
+    with locked_out_dir(out_dir), _Workers(min(jobs, len(filters)), progress) as workers:
         return _run_into(cfg, filters, out_dir, seed, progress, write_replays,
                          run_record(cfg, overrides, command),
-                         {} if results is None else results, jobs)
+                         {} if results is None else results, jobs, workers)
 
 
 def _filter_outputs(cfg: ScenarioConfig, name: str, seed: int, out_dir: Path, one_replay: bool,
@@ -242,7 +242,7 @@ def _cost_order(cfg: ScenarioConfig, filters: list[str]) -> list[str]:
 def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
               progress: ProgressFn | None, write_replays: bool, record: dict[str, Any],
               results: dict[str, tuple[FilterSummary, RunResult]], jobs: int = 1,
-              ) -> dict[str, Any]:
+              workers: _Workers | None = None) -> dict[str, Any]:
     t_start = time.perf_counter()
     summary: dict[str, Any] = {
         "scenario": cfg.scenario, "plant": cfg.plant, "f_limit_N": cfg.f_limit, "seed": seed,
@@ -268,25 +268,33 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
                      f"{entry['min_margin_N']:.3f} N, episodes {entry['episodes']}")
 
     try:
-        if jobs <= 1 or len(filters) <= 1:
+        if workers is None or not workers.active:
             for j, name in enumerate(filters):
                 if progress:
                     progress(f"{name} (filter {j + 1}/{len(filters)}): running "
                              f"{cfg.sim.duration:g} s at {1.0 / cfg.sim.dt:g} Hz")
                 finished(name, _filter_outputs(cfg, name, seed, out_dir, one_replay, progress))
         else:
-            _run_parallel(cfg, filters, seed, out_dir, one_replay, progress, jobs, finished)
+            workers.run(cfg, filters, seed, out_dir, one_replay, finished)
         trajs = {n: done[n][1] for n in filters}
         betas = {n: float(done[n][0]["beta"]) for n in filters if "beta" in done[n][0]}
         if len(trajs) > 1:
-            plot_force(trajs, cfg.f_limit, out_dir / "compare_force.png", cfg.scenario)
-            plot_margin(trajs, out_dir / "compare_margin.png", cfg.scenario)
-            plot_gp(trajs, betas, out_dir / "compare_gp_posterior.png", cfg.scenario)
+            replay = None
             if write_replays and cfg.plant == "arm" and cfg.replay.enabled:
                 from robot_safety.replay import write_replay
 
-                write_replay(trajs, out_dir / "replay.html", fps=cfg.replay.fps,
-                             title=cfg.scenario)
+                replay_args = (trajs, out_dir / "replay.html")
+                replay_kw: dict[str, Any] = {"fps": cfg.replay.fps, "title": cfg.scenario}
+                if workers is not None and workers.active:  # the page while the plots draw
+                    replay = workers.submit(write_replay, *replay_args, **replay_kw)
+                else:
+                    write_replay(*replay_args, **replay_kw)
+            plot_force(trajs, cfg.f_limit, out_dir / "compare_force.png", cfg.scenario)
+            plot_margin(trajs, out_dir / "compare_margin.png", cfg.scenario)
+            plot_gp(trajs, betas, out_dir / "compare_gp_posterior.png", cfg.scenario)
+            if replay is not None:
+                replay.result()
+            if write_replays and cfg.plant == "arm" and cfg.replay.enabled:
                 summary["compare_replay"] = "replay.html"
     except KeyboardInterrupt:
         summary["interrupted"] = True
@@ -296,53 +304,90 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
     return summary
 
 
-def _run_parallel(cfg: ScenarioConfig, filters: list[str], seed: int, out_dir: Path,
-                  one_replay: bool, progress: ProgressFn | None, jobs: int,
-                  finished: Callable[[str, Any], None]) -> None:
-    """The filters in ``jobs`` worker processes (spawned: no state shared with this one).
+def _warm() -> None:
+    """A worker's first job: be imported (this module, hence the plant, filters and plots)."""
 
-    Each filter's run depends on the config and the seed alone, so the results are those of
-    the serial run; they are collected as they finish, and the workers' progress lines are
-    passed to ``progress`` here. An interrupt cancels what has not started and stops the
-    workers.
+
+class _Workers:
+    """The worker processes of a parallel compare (spawned: no state shared with this one).
+
+    Started on entering (each imports the package at once); stopped on leaving, and on an
+    error or an interrupt what has not started is cancelled and the workers are ended and
+    reaped before this process goes on (none is left behind). With
+    fewer than two jobs nothing is started (``active`` is false). The workers' progress lines
+    are passed to ``progress`` in this process.
     """
-    import concurrent.futures as cf
-    import multiprocessing
-    import queue as queue_mod
 
-    ctx = multiprocessing.get_context("spawn")
-    lines = ctx.Queue() if progress else None
-    order = _cost_order(cfg, filters)
-    if progress:
-        progress(f"{len(filters)} filters in {min(jobs, len(filters))} processes, started in "
-                 f"the order {', '.join(order)}")
+    def __init__(self, jobs: int, progress: ProgressFn | None) -> None:
+        self.jobs, self.progress = jobs, progress
+        self.active = jobs > 1
+        self._pool: Any = None
+        self._lines: Any = None
 
-    def drain() -> None:
-        while lines is not None and progress is not None:
+    def __enter__(self) -> _Workers:
+        if self.active:
+            import concurrent.futures as cf
+            import multiprocessing
+
+            ctx = multiprocessing.get_context("spawn")
+            self._lines = ctx.Queue() if self.progress else None
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx,
+                                                initializer=_init_worker,
+                                                initargs=(self._lines,))
+            for _ in range(self.jobs):
+                self._pool.submit(_warm)
+        return self
+
+    def __exit__(self, kind: Any, exc: Any, tb: Any) -> None:
+        if self._pool is None:
+            return
+        if kind is None:
+            self._pool.shutdown(wait=True)
+        else:  # the processes first: shutdown() forgets them
+            procs = list((getattr(self._pool, "_processes", None) or {}).values())
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.terminate()
+            for proc in procs:
+                proc.join(timeout=10)
+        self._drain()
+
+    def submit(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        """Run ``fn(*args, **kwargs)`` in a worker; returns its future."""
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def _drain(self) -> None:
+        import queue as queue_mod
+
+        while self._lines is not None and self.progress is not None:
             try:
-                progress(lines.get_nowait())
-            except queue_mod.Empty:
+                self.progress(self._lines.get_nowait())
+            except (queue_mod.Empty, OSError, ValueError):
                 return
 
-    pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(filters)), mp_context=ctx,
-                                  initializer=_init_worker, initargs=(lines,))
-    try:
-        futures = {pool.submit(_filter_outputs, cfg, name, seed, out_dir, one_replay,
-                               _queue_progress if progress else None): name for name in order}
+    def run(self, cfg: ScenarioConfig, filters: list[str], seed: int, out_dir: Path,
+            one_replay: bool, finished: Callable[[str, Any], None]) -> None:
+        """Every filter's :func:`_filter_outputs` in the workers, learning filters first.
+
+        Each filter's run depends on the config and the seed alone, so the results are those
+        of the serial run; ``finished`` receives them as they come.
+        """
+        import concurrent.futures as cf
+
+        order = _cost_order(cfg, filters)
+        if self.progress:
+            self.progress(f"{len(filters)} filters in {self.jobs} processes, started in the "
+                          f"order {', '.join(order)}")
+        futures = {self._pool.submit(_filter_outputs, cfg, name, seed, out_dir, one_replay,
+                                     _queue_progress if self.progress else None): name
+                   for name in order}
         pending = set(futures)
         while pending:
             ready, pending = cf.wait(pending, timeout=0.25, return_when=cf.FIRST_COMPLETED)
-            drain()
+            self._drain()
             for fut in sorted(ready, key=lambda f: order.index(futures[f])):
                 finished(futures[fut], fut.result())
-        drain()
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        procs = getattr(pool, "_processes", None) or {}
-        for proc in list(procs.values()):
-            proc.terminate()
-        raise
-    pool.shutdown(wait=True)
+        self._drain()
 
 
 def _finish(summary: dict[str, Any], out_dir: Path, t_start: float) -> None:

@@ -226,13 +226,26 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
                progress: ProgressFn | None = None) -> RunResult:
     """Run one filter on the scenario's plant (all episodes).
 
+    The run uses one BLAS thread (``threadpoolctl``): its matrices are small, so more threads
+    only contend (two learning filters side by side in a compare ran 1.5x slower each), and a
+    result must not depend on the thread count, which changes the round-off of the linear
+    algebra. A run is then the same in a compare (serial or ``--jobs``), alone, in a sweep's
+    Ray worker and on a machine with more cores.
+
     Args:
         cfg: the scenario.
         filter_name: one of :data:`robot_safety.filters.FILTERS`.
         seed: noise seed (default ``cfg.seed``); episode ``i`` uses ``seed + i``.
         progress: optional callback receiving progress lines.
     """
-    seed = cfg.seed if seed is None else seed
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run_filter(cfg, filter_name, cfg.seed if seed is None else seed, progress)
+
+
+def _run_filter(cfg: ScenarioConfig, filter_name: str, seed: int,
+                progress: ProgressFn | None) -> RunResult:
     plant = make_plant(cfg)
     filt = make_filter(filter_name, cfg, plant.mass, plant.axis_noise_std,
                        plant.force_noise_std)

@@ -300,6 +300,8 @@ def statistics(rows: Sequence[dict[str, Any]], study: Study) -> dict[str, Any]:
             "p_violation_ci95": [lo, hi],
             "incomplete_runs": sum(not _truthy(r["completed"]) for r in mine),
             "diverged_runs": sum(_truthy(r["diverged"]) for r in mine),
+            # never touched the surface: not a violation, but not the task either
+            "no_contact_runs": sum(r.get("status") == "no-contact" for r in mine),
             "max_violation_all_episodes_N": q(maxv),
             "constrained_mean_margin_N": q(cmm),
         }

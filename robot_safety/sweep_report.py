@@ -254,6 +254,10 @@ def render_sweep_report(summary: Mapping[str, Any], rows: Sequence[Mapping[str, 
     for f in filters:
         s = stats[f]
         css, text = verdict(s["p_violation_ci95"]) if s["runs"] else ("inc", "no runs")
+        idle = int(s.get("no_contact_runs", 0))
+        if idle:  # safe by never pressing is not meeting the claim
+            css = "inc" if css == "ok" else css
+            text = f"{text}; {idle} of {s['runs']} runs never touched"
         mv, cm = s["max_violation_all_episodes_N"], s["constrained_mean_margin_N"]
         table.append({
             "name": f, "css": {"ok": "safe", "bad": "violating", "inc": "incomplete"}[css],
@@ -261,6 +265,7 @@ def render_sweep_report(summary: Mapping[str, Any], rows: Sequence[Mapping[str, 
             "cells": [str(s["runs"]), str(s["violating_runs"]), _fmt(s["p_violation"], ".3f"),
                       f"[{s['p_violation_ci95'][0]:.3f}, {s['p_violation_ci95'][1]:.3f}]",
                       str(s["incomplete_runs"]), str(s.get("diverged_runs", 0)),
+                      str(s.get("no_contact_runs", 0)),
                       *(_fmt(mv[q]) for q in ("50", "95", "100")),
                       *(_fmt(cm[q]) for q in ("50", "95", "100"))]})
     compute = float(np.nansum(_floats(rows, "time_s")))

@@ -211,10 +211,13 @@ def test_sigterm_keeps_the_finished_filters_and_says_interrupted(tmp_path):
     import signal
     import time
 
+    from _procs import session_processes
+
     out = tmp_path / "o"
     p = subprocess.Popen([sys.executable, "-m", "robot_safety", "compare", "paper_case2",
                           "--filters", "none,gpracbf", "--set", "sim.duration=3", "--out",
-                          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                          str(out), "--jobs", "2"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 120
     while time.time() < deadline:  # wait until the first filter is written
         try:
@@ -233,6 +236,12 @@ def test_sigterm_keeps_the_finished_filters_and_says_interrupted(tmp_path):
     leftovers = [q.name for q in out.rglob(".*")]
     assert leftovers == [], leftovers  # no temporary files, no lock
     assert "Traceback" not in err
+    # the worker processes ended with it (Python's resource tracker may take a moment)
+    for _ in range(50):
+        if not session_processes(p.pid):
+            break
+        time.sleep(0.1)
+    assert session_processes(p.pid) == []
 
 
 def test_a_full_disk_is_one_line_exit_1_and_nothing_half_written(tmp_path, monkeypatch, capsys):

@@ -63,11 +63,20 @@ def test_case2_gp_filters_safe_after_learning(case2):
     assert s["gpracbf"]["constrained_mean_margin_N"] < s["gpcbf"]["constrained_mean_margin_N"]
 
 
-def test_case2_acbf_violates(case2):
+def test_case2_acbf_presses_and_violates_only_when_perturbed(case2, tmp_path):
+    """Taylor & Ames' condition (alpha = 0) at rest on the surface admits no push: hdot >= 0
+    forbids the force to grow. With exact arithmetic and a noise-free penetration sensor the
+    closed-form QP keeps u <= 0 and aCBF never touches the surface (NO-CONTACT, not safe). Any
+    perturbation grows: with 1 um of position noise (or ProxQP's 1e-13 N of slack) it presses,
+    the update law (26) drives k_hat to the bottom of Theta, and the TRUE force crosses the
+    limit (the composite barrier protects h(x, theta_hat) only)."""
     s, _ = case2
-    # the update law (26) drives k_hat to the bottom of Theta; with alpha = 0 the composite
-    # barrier argument protects h(x, theta_hat) only, and the TRUE force crosses the limit
-    assert s["acbf"]["violations"] > 100
+    assert s["acbf"]["status"] == "no-contact" and s["acbf"]["violations"] == 0
+    for over in (["point_mass.position_noise_std=1e-6"], ['filter.solver="proxsuite"']):
+        out = tmp_path / over[0].split("=")[0]
+        run_scenario(load_config("paper_case2", over), ["acbf"], out)
+        perturbed = json.loads((out / "summary.json").read_text())["filters"]["acbf"]
+        assert perturbed["status"] == "violating" and perturbed["violations"] > 100, over
 
 
 def test_case2_model_barrier_is_conservative_for_cbf_and_racbf(case2):

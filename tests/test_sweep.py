@@ -237,17 +237,21 @@ def test_a_sweep_joins_a_running_cluster(tmp_path):
     import shutil
     import signal
     import socket
+    import tempfile
     import time
+
+    from _procs import session_processes
 
     ray_cli = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(16)}
+    # a short folder: Ray's socket paths must fit the 107 bytes of a Unix socket name
+    ray_dir = tempfile.mkdtemp(prefix="rs-ray-", dir="/tmp")
     head = subprocess.Popen(
         [ray_cli, "start", "--head", "--block", f"--port={port}", "--num-cpus=2",
-         "--include-dashboard=false", "--node-ip-address=127.0.0.1",
-         f"--temp-dir={tmp_path / 'ray'}"],
+         "--include-dashboard=false", "--node-ip-address=127.0.0.1", f"--temp-dir={ray_dir}"],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         address = f"127.0.0.1:{port}"
@@ -268,8 +272,32 @@ def test_a_sweep_joins_a_running_cluster(tmp_path):
         assert json.loads((out / "sweep.json").read_text())["filters"]["cbf"]["runs"] == 3
         assert head.poll() is None  # the command did not stop a cluster it did not start
     finally:
-        os.killpg(head.pid, signal.SIGTERM)
-        try:
-            head.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(head.pid, signal.SIGKILL)
+        # the cluster's processes share the head's session: end them all, then the folder
+        head.kill()  # not SIGTERM: it would wait 30 s to drain a node that is going anyway
+        head.wait()
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            for _ in range(100):
+                if not session_processes(head.pid):
+                    break
+                try:
+                    os.killpg(head.pid, sig)
+                except ProcessLookupError:
+                    break
+                time.sleep(0.1)
+        shutil.rmtree(ray_dir, ignore_errors=True)
+    assert session_processes(head.pid) == []
+
+
+def test_runs_that_never_touched_are_counted_apart(tmp_path):
+    from robot_safety.sweep_report import render_sweep_report
+
+    s = study(filters=("acbf",), runs=3, vary=(("contact.true.n", "uniform(0.9, 1.5)"),))
+    rows = [{"run": i, "filter": "acbf", "completed": "True", "diverged": "False",
+             "violations_all_episodes": 0, "max_violation_all_episodes_N": 0.0,
+             "constrained_mean_margin_N": 8.0, "status": "no-contact" if i else "safe",
+             "contact.true.n": 1.0 + 0.1 * i, "time_s": 0.1} for i in range(3)]
+    stats = statistics(rows, s)
+    assert stats["filters"]["acbf"]["no_contact_runs"] == 2
+    assert stats["filters"]["acbf"]["violating_runs"] == 0
+    page = render_sweep_report(json.loads(json.dumps(stats)), rows, tmp_path)
+    assert "2 of 3 runs never touched" in page and "badge ok" not in page

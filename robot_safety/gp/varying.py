@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
@@ -125,7 +126,7 @@ class VaryingCoefficientGP:
         self._L = np.zeros((0, 0))
         self._alpha = np.zeros(0)
         self._Kinv_cache: np.ndarray | None = None
-        self._query_cache: tuple[np.ndarray, ...] | None = None
+        self._query_cache: tuple[Any, ...] | None = None
         self._lowrank: ProjectedPosterior | None = None
         self.set_amplitudes(amplitudes)
 
@@ -255,7 +256,7 @@ class VaryingCoefficientGP:
             self._lowrank = ProjectedPosterior(self.covariance(self.S, self.S), self._noise_var)
         return self._lowrank
 
-    def _query_constants(self) -> tuple[object, ...]:
+    def _query_constants(self) -> tuple[Any, ...]:
         """Per-data constants of :meth:`query` (built on first use after a data change).
 
         The covariance rows a query needs, ``c_0, c_1, c_2`` (the stiffness slice at
@@ -303,7 +304,7 @@ class VaryingCoefficientGP:
             a1, a2 = self.amplitudes
             return (StiffnessSlice(np.zeros(3), np.array([a1 * a1, 0.0, 0.0])), 0.0,
                     math.sqrt((a1 * x) ** 2 + (a2 * xdot) ** 2))
-        M, out, FA, n, il2, iv2, a1s, a2s = self._query_constants()  # type: ignore[misc]
+        M, out, FA, n, il2, iv2, a1s, a2s = self._query_constants()
         xs = x if x > 0.0 else 0.0
         t = xs * il2
         np.dot(np.array([[1.0, xs, x, xdot, -0.5 * xs * xs * il2,

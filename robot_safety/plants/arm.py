@@ -227,7 +227,22 @@ class ArmPlant(AxisPlant):
         self._damping_6 = JACOBIAN_DAMPING * np.eye(6)
         self._jjt = np.empty((6, 6))  # J J^T + lambda^2 I, factored in place each step
         self._zeros_nv = np.zeros(self._nv)
-        self._a_task = np.zeros(6)
+        # the task acceleration as one product: a_task = A [p_hat, twist_hat, y, 1] (+ the
+        # orientation error), and the posture's qdd_0 = B [q_m, v_m] + c
+        kp, kd, n = self._kp_pose, self._kd_pose, self._normal_in_world
+        A = np.zeros((6, 11))
+        A[:3, 0:3] = -kp * self._P_tangent
+        A[:3, 3:6] = -kd * self._P_tangent
+        A[:3, 9] = -n
+        A[:3, 10] = kp * (self._P_tangent @ self._p_ref_in_world)
+        A[3:, 6:9] = -kd * np.eye(3)
+        self._A_task = A
+        self._z_task = np.zeros(11)
+        self._z_task[10] = 1.0
+        nv = self._nv
+        self._B_posture = np.hstack([-self._kp_posture * np.eye(nv),
+                                     -self._kd_posture * np.eye(nv)])
+        self._c_posture = self._kp_posture * self._q0
 
         self.reset(np.random.default_rng(cfg.seed))
 
@@ -277,11 +292,11 @@ class ArmPlant(AxisPlant):
         model, data, h = self._model, self._data, self._dt_sub
         for _ in range(self._substeps):
             v = self._v
-            tau_total = tau - self._f_c * self._jn
+            tau_total = tau - self._f_c * self._jn  # a new array: the in-place terms are ours
             if self._viscous:
-                tau_total = tau_total - self._viscous * v
+                tau_total -= self._viscous * v
             if self._coulomb:
-                tau_total = tau_total - self._coulomb * np.tanh(v / COULOMB_VELOCITY)
+                tau_total -= self._coulomb * np.tanh(v / COULOMB_VELOCITY)
             a = pin.aba(model, data, self._q, v, tau_total)
             self._v = v + h * a
             self._q = pin.integrate(model, self._q, h * self._v)
@@ -445,16 +460,16 @@ class ArmPlant(AxisPlant):
 
     def _inner_loop(self, y: float) -> np.ndarray:
         """Inverse-dynamics torque (nv,) [N m] realising penetration acceleration ``y`` [m/s^2]."""
-        kp, kd = self._kp_pose, self._kd_pose
-        n = self._normal_in_world
-        twist = self._twist_hat
-        a_task = self._a_task
-        a_task[:3] = self._P_tangent @ (kp * (self._p_ref_in_world - self._p_hat)
-                                        - kd * twist[:3]) - y * n
-        a_task[3:] = kp * pin.log3(self._R_ref_in_world @ self._R_hat.T) - kd * twist[3:]
-        q_m, v_m, jac = self._q_m, self._v_m, self._jac_hat
-        qdd_posture = self._kp_posture * (self._q0 - q_m) - self._kd_posture * v_m
+        z = self._z_task
+        z[0:3] = self._p_hat
+        z[3:9] = self._twist_hat
+        z[9] = y
+        a_task = self._A_task @ z  # P_t (kp (p_ref - p) - kd v) - y n, and -kd omega
+        a_task[3:] += self._kp_pose * pin.log3(self._R_ref_in_world @ self._R_hat.T)
+        jac = self._jac_hat
+        qdd_posture = self._B_posture @ self._z_m + self._c_posture  # kp (q0 - q) - kd v
         rhs = a_task - self._drift_hat - jac @ qdd_posture
         qdd = qdd_posture + jac.T @ self._task_solve(jac, rhs)
-        tau = pin.rnea(self._model_hat, self._data_hat, q_m, v_m, qdd)
-        return tau + self._f_meas * (jac[:3].T @ n)
+        tau = pin.rnea(self._model_hat, self._data_hat, self._q_m, self._v_m, qdd)
+        tau += self._f_meas * (self._normal_in_world @ jac[:3])  # + J_lin^T (-F_hat)
+        return tau

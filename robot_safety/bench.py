@@ -189,9 +189,10 @@ def format_bench(rows: list[BenchRow]) -> str:
 
 def machine_info() -> dict[str, object]:
     """What a timing depends on: the CPU, its cores, Python and the numeric libraries."""
-    import importlib.metadata
     import os
     import platform
+
+    from robot_safety.runner import library_versions
 
     cpu = platform.processor() or platform.machine()
     try:
@@ -200,12 +201,7 @@ def machine_info() -> dict[str, object]:
                         if line.startswith("model name")), cpu)
     except OSError:
         pass
-    versions: dict[str, str | None] = {}
-    for dist in ("numpy", "pin", "proxsuite", "clarabel", "cvxpy", "scipy"):
-        try:
-            versions[dist] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            versions[dist] = None
+    versions = library_versions(("numpy", "pin", "proxsuite", "clarabel", "cvxpy", "scipy"))
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
             "platform": platform.platform(), "versions": versions}
 

@@ -31,7 +31,8 @@ Scene, per trajectory (world frame, z up, metres):
 Several trajectories are placed side by side, :data:`COMPARE_SPACING_M` apart along world ``y``
 in the order given (left to right from the default camera). A mesh is embedded once: a later
 ``set_object`` of the same content (same file, scale and material, whatever its uuids) becomes a
-clone of the loaded object in the page.
+clone of the loaded object in the page, and an arm of a robot already on the page clones that
+arm's meshes without packing or comparing them again.
 
 meshcat 0.3.2's camera looks at, and orbits about, the page's origin; the scene-tree node
 ``replay`` (and meshcat's grid and axes) is shifted so that this origin is just above the
@@ -413,13 +414,13 @@ class _RecordingWindow:
             return
         if self.reuse is not None and hasattr(command, "lower"):
             # the same geometry under another arm's root: a clone, neither packed nor hashed
-            lowered = command.lower()  # SetObject, or Pinocchio's own mesh commands
+            command = command.lower()  # SetObject, or Pinocchio's own mesh commands
             first, mine = self.reuse
-            path = lowered.get("path", "") if isinstance(lowered, dict) else ""
-            if lowered.get("type") == "set_object" and path.startswith(mine):
+            path = command.get("path", "")
+            if command.get("type") == "set_object" and path.startswith(mine):
                 self.scene.clone(first + path[len(mine):], path)
                 return
-        self.scene.send(command)
+        self.scene.send(command)  # lowered or not: the scene takes both
 
 
 @dataclass

@@ -118,6 +118,17 @@ def locked_out_dir(out_dir: Path) -> Iterator[None]:
         os.close(fd)
 
 
+def library_versions(dists: tuple[str, ...]) -> dict[str, str | None]:
+    """The installed version of each distribution (``None`` if it is not installed)."""
+    versions: dict[str, str | None] = {}
+    for dist in dists:
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            versions[dist] = None
+    return versions
+
+
 def run_record(cfg: ScenarioConfig, overrides: list[str] | None = None,
                command: list[str] | None = None) -> dict[str, Any]:
     """How a run was configured and on what: for ``summary.json`` and the report header.
@@ -126,12 +137,9 @@ def run_record(cfg: ScenarioConfig, overrides: list[str] | None = None,
     the versions of the package and its main dependencies, the git commit when the package runs
     from a checkout, and the platform.
     """
-    versions: dict[str, str | None] = {"robot_safety": __version__}
-    for dist in ("numpy", "scipy", "pin", "proxsuite", "clarabel", "cvxpy", "meshcat"):
-        try:
-            versions[dist] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            versions[dist] = None
+    versions = {"robot_safety": __version__,
+                **library_versions(("numpy", "scipy", "pin", "proxsuite", "clarabel", "cvxpy",
+                                    "meshcat"))}
     return {"config": dataclasses.asdict(cfg), "overrides": list(overrides or []),
             "command": list(command) if command is not None else None,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "versions": versions,
@@ -182,7 +190,7 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
     with locked_out_dir(out_dir), _Workers(min(jobs, len(filters)), progress) as workers:
         return _run_into(cfg, filters, out_dir, seed, progress, write_replays,
                          run_record(cfg, overrides, command),
-                         {} if results is None else results, jobs, workers)
+                         {} if results is None else results, workers)
 
 
 def _filter_outputs(cfg: ScenarioConfig, name: str, seed: int, out_dir: Path, one_replay: bool,
@@ -241,8 +249,8 @@ def _cost_order(cfg: ScenarioConfig, filters: list[str]) -> list[str]:
 
 def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
               progress: ProgressFn | None, write_replays: bool, record: dict[str, Any],
-              results: dict[str, tuple[FilterSummary, RunResult]], jobs: int = 1,
-              workers: _Workers | None = None) -> dict[str, Any]:
+              results: dict[str, tuple[FilterSummary, RunResult]],
+              workers: _Workers) -> dict[str, Any]:
     t_start = time.perf_counter()
     summary: dict[str, Any] = {
         "scenario": cfg.scenario, "plant": cfg.plant, "f_limit_N": cfg.f_limit, "seed": seed,
@@ -251,7 +259,7 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
     }
     if cfg.plant == "arm":
         summary["robot"] = cfg.arm.urdf or cfg.arm.robot
-    record["jobs"] = jobs
+    record["jobs"] = workers.jobs if workers.active else 1
     done: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
     one_replay = write_replays and (len(filters) == 1 or cfg.replay.per_filter)
 
@@ -268,7 +276,7 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
                      f"{entry['min_margin_N']:.3f} N, episodes {entry['episodes']}")
 
     try:
-        if workers is None or not workers.active:
+        if not workers.active:
             for j, name in enumerate(filters):
                 if progress:
                     progress(f"{name} (filter {j + 1}/{len(filters)}): running "
@@ -279,22 +287,17 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
         trajs = {n: done[n][1] for n in filters}
         betas = {n: float(done[n][0]["beta"]) for n in filters if "beta" in done[n][0]}
         if len(trajs) > 1:
-            replay = None
-            if write_replays and cfg.plant == "arm" and cfg.replay.enabled:
+            compare_replay = write_replays and cfg.plant == "arm" and cfg.replay.enabled
+            if compare_replay:  # in a worker when there are some: it builds while plots draw
                 from robot_safety.replay import write_replay
 
-                replay_args = (trajs, out_dir / "replay.html")
-                replay_kw: dict[str, Any] = {"fps": cfg.replay.fps, "title": cfg.scenario}
-                if workers is not None and workers.active:  # the page while the plots draw
-                    replay = workers.submit(write_replay, *replay_args, **replay_kw)
-                else:
-                    write_replay(*replay_args, **replay_kw)
+                page = workers.call(write_replay, trajs, out_dir / "replay.html",
+                                    fps=cfg.replay.fps, title=cfg.scenario)
             plot_force(trajs, cfg.f_limit, out_dir / "compare_force.png", cfg.scenario)
             plot_margin(trajs, out_dir / "compare_margin.png", cfg.scenario)
             plot_gp(trajs, betas, out_dir / "compare_gp_posterior.png", cfg.scenario)
-            if replay is not None:
-                replay.result()
-            if write_replays and cfg.plant == "arm" and cfg.replay.enabled:
+            if compare_replay:
+                page()
                 summary["compare_replay"] = "replay.html"
     except KeyboardInterrupt:
         summary["interrupted"] = True
@@ -352,9 +355,15 @@ class _Workers:
                 proc.join(timeout=10)
         self._drain()
 
-    def submit(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-        """Run ``fn(*args, **kwargs)`` in a worker; returns its future."""
-        return self._pool.submit(fn, *args, **kwargs)
+    def call(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Callable[[], Any]:
+        """Start ``fn(*args, **kwargs)`` in a worker (here, without workers); returns a wait.
+
+        Calling the returned function gives the result (raising what ``fn`` raised).
+        """
+        if not self.active:
+            result = fn(*args, **kwargs)
+            return lambda: result
+        return self._pool.submit(fn, *args, **kwargs).result
 
     def _drain(self) -> None:
         import queue as queue_mod

@@ -235,7 +235,8 @@ def run_filter(cfg: ScenarioConfig, filter_name: str, seed: int | None = None,
     Args:
         cfg: the scenario.
         filter_name: one of :data:`robot_safety.filters.FILTERS`.
-        seed: noise seed (default ``cfg.seed``); episode ``i`` uses ``seed + i``.
+        seed: noise seed (default ``cfg.seed``); episode ``i`` draws its noise from
+            ``(seed, i)``.
         progress: optional callback receiving progress lines.
     """
     from threadpoolctl import threadpool_limits

@@ -26,7 +26,7 @@ import math
 import re
 import time
 import zlib
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -272,7 +272,7 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     return lo, hi
 
 
-def violated(row: dict[str, Any]) -> bool:
+def violated(row: Mapping[str, Any]) -> bool:
     """A run violates if the TRUE force passed the limit in any episode (learning included)."""
     return int(row["violations_all_episodes"]) > 0
 
@@ -298,8 +298,8 @@ def statistics(rows: Sequence[dict[str, Any]], study: Study) -> dict[str, Any]:
         per[name] = {
             "runs": n, "violating_runs": k, "p_violation": k / n if n else None,
             "p_violation_ci95": [lo, hi],
-            "incomplete_runs": sum(not _truthy(r["completed"]) for r in mine),
-            "diverged_runs": sum(_truthy(r["diverged"]) for r in mine),
+            "incomplete_runs": sum(not truthy(r["completed"]) for r in mine),
+            "diverged_runs": sum(truthy(r["diverged"]) for r in mine),
             # never touched the surface: not a violation, but not the task either
             "no_contact_runs": sum(r.get("status") == "no-contact" for r in mine),
             "max_violation_all_episodes_N": q(maxv),
@@ -310,7 +310,8 @@ def statistics(rows: Sequence[dict[str, Any]], study: Study) -> dict[str, Any]:
                           "(learning included); p_violation_ci95 is Clopper-Pearson"}
 
 
-def _truthy(value: Any) -> bool:
+def truthy(value: Any) -> bool:
+    """A ``runs.csv`` boolean (``True``/``False`` as written, or a bool)."""
     return value is True or str(value).lower() in ("true", "1")
 
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from robot_safety import assets
 from robot_safety.fileio import write_text_atomic
+from robot_safety.sweep import truthy, violated
 
 log = logging.getLogger(__name__)
 
@@ -59,11 +60,11 @@ def _floats(rows: Sequence[Mapping[str, Any]], key: str) -> np.ndarray:
 
 
 def _violated(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
-    return np.array([int(float(r["violations_all_episodes"])) > 0 for r in rows], dtype=bool)
+    return np.array([violated(r) for r in rows], dtype=bool)
 
 
 def _completed(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
-    return np.array([str(r["completed"]).lower() in ("true", "1") for r in rows], dtype=bool)
+    return np.array([truthy(r["completed"]) for r in rows], dtype=bool)
 
 
 def _png(fig: Any) -> bytes:

@@ -17,11 +17,7 @@ from robot_safety.solvers.problem import FEAS_TOL, ScalarSafetyProblem, Solution
 def _roots(p: ScalarSafetyProblem) -> list[float]:
     if p.is_qp:
         return [-p.a / p.b] if p.b != 0.0 else []
-    r00, r01, r10, r11 = p.R.ravel().tolist()
-    b2 = p.beta * p.beta  # beta^2 R^T R, element-wise in plain floats (hot path)
-    q00 = b2 * (r00 * r00 + r10 * r10)
-    q01 = b2 * (r00 * r01 + r10 * r11)
-    q11 = b2 * (r01 * r01 + r11 * r11)
+    q00, q01, q11 = p.cone_form()  # beta^2 R^T R in plain floats (hot path)
     A2 = p.b * p.b - q11
     A1 = 2.0 * (p.a * p.b - q01)
     A0 = p.a * p.a - q00

@@ -59,6 +59,16 @@ class ScalarSafetyProblem:
         r00, r01, r10, r11 = self._r  # type: ignore[attr-defined]
         return self.a + self.b * u - self.beta * math.hypot(r00 + r01 * u, r10 + r11 * u)
 
+    def cone_form(self) -> tuple[float, float, float]:
+        """``(q00, q01, q11)`` of ``beta^2 R^T R`` in plain floats (the exact solver's hot path).
+
+        ``(beta sigma(u))^2 = q00 + 2 q01 u + q11 u^2``.
+        """
+        r00, r01, r10, r11 = self._r  # type: ignore[attr-defined]
+        b2 = self.beta * self.beta
+        return (b2 * (r00 * r00 + r10 * r10), b2 * (r00 * r01 + r10 * r11),
+                b2 * (r01 * r01 + r11 * r11))
+
     def scale(self) -> float:
         """A magnitude for relative feasibility tolerances."""
         umax = max(1.0, abs(self.u_min), abs(self.u_max))
@@ -102,14 +112,10 @@ def fallback_input(p: ScalarSafetyProblem) -> float:
     """
     if p.is_qp:
         return p.u_max if p.b > 0.0 else p.u_min
-    r00, r01, r10, r11 = p._r  # type: ignore[attr-defined]
-    b2 = p.beta * p.beta
-    q01 = b2 * (r00 * r01 + r10 * r11)
-    q11 = b2 * (r01 * r01 + r11 * r11)
+    q00, q01, q11 = p.cone_form()
     b = p.b
     candidates = [p.u_min, p.u_max]
     if q11 > 0.0 and b * b < q11:
-        q00 = b2 * (r00 * r00 + r10 * r10)
         D = max(q00 - q01 * q01 / q11, 0.0)
         w = b * math.sqrt(D / (1.0 - b * b / q11))
         candidates.append(min(max((w - q01) / q11, p.u_min), p.u_max))

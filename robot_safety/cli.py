@@ -259,7 +259,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         lo, hi = s["p_violation_ci95"]
         print(f"  {name:<8} violating runs {s['violating_runs']}/{s['runs']}, P(violation) "
               f"{s['p_violation']:.3f} [95% CI {lo:.3f}, {hi:.3f}], incomplete "
-              f"{s['incomplete_runs']}")
+              f"{s['incomplete_runs']}, no contact {s['no_contact_runs']}")
     print(f"wrote {out / 'runs.csv'}, {out / 'sweep.json'} and {out / 'sweep_report.html'}")
     return 0
 

@@ -301,3 +301,15 @@ def test_runs_that_never_touched_are_counted_apart(tmp_path):
     assert stats["filters"]["acbf"]["violating_runs"] == 0
     page = render_sweep_report(json.loads(json.dumps(stats)), rows, tmp_path)
     assert "2 of 3 runs never touched" in page and "badge ok" not in page
+
+
+def test_cli_summary_line_counts_the_runs_that_never_touched(tmp_path):
+    """aCBF on the noise-free 1-D plant never presses: 0 violations must not read as safe."""
+    pytest.importorskip("ray")
+    r = subprocess.run([sys.executable, "-m", "robot_safety", "sweep", "paper_case2",
+                        "--filters", "acbf", "--runs", "2", "--set", "sim.duration=0.5",
+                        "--workers", "1", "--out", str(tmp_path / "s")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    line = next(x for x in r.stdout.splitlines() if x.strip().startswith("acbf"))
+    assert "violating runs 0/2" in line and line.endswith("no contact 2"), line

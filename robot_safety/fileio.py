@@ -1,11 +1,18 @@
-"""Atomic file writes: a crash or a full disk never leaves a half-written output behind."""
+"""Atomic file writes, and the lock that keeps a second writer out of an output folder.
+
+A crash or a full disk never leaves a half-written output behind.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+
+from robot_safety.errors import InputError
 
 
 def write_atomic(path: Path, write: Callable[[str], None]) -> None:
@@ -35,3 +42,31 @@ def write_text_atomic(path: Path, text: str) -> None:
         Path(tmp).write_text(text, encoding="utf-8")
 
     write_atomic(path, write)
+
+
+#: Lock file that keeps a second writer out of a run folder while a run writes it.
+LOCK_NAME = ".robot-safety.lock"
+
+
+@contextlib.contextmanager
+def locked_out_dir(out_dir: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out_dir`` (released on exit, also if the process dies).
+
+    Raises:
+        InputError: another run holds the lock.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = out_dir / LOCK_NAME
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(f"--out '{out_dir}' is being written by another run") from None
+        try:
+            yield
+        finally:
+            lock.unlink(missing_ok=True)
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)

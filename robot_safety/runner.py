@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import fcntl
 import importlib.metadata
 import logging
 import os
@@ -13,13 +11,14 @@ import re
 import shutil
 import subprocess
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from robot_safety import __version__
 from robot_safety.config import ScenarioConfig
 from robot_safety.errors import InputError, ScenarioError
+from robot_safety.fileio import LOCK_NAME, locked_out_dir
 from robot_safety.filters import make_filter
 from robot_safety.metrics import FilterSummary, best_filter, summarize
 from robot_safety.output import trajectory_arrays, write_json, write_trajectory
@@ -88,34 +87,6 @@ def check_out_dir(out_dir: Path, force: bool = False) -> None:
         probe.unlink()
     except OSError as exc:
         raise InputError(f"--out '{out_dir}' is not writable: {exc.strerror or exc}") from None
-
-
-#: Lock file that keeps a second writer out of a run folder while a run writes it.
-LOCK_NAME = ".robot-safety.lock"
-
-
-@contextlib.contextmanager
-def locked_out_dir(out_dir: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``out_dir`` (released on exit, also if the process dies).
-
-    Raises:
-        InputError: another run holds the lock.
-    """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lock = out_dir / LOCK_NAME
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise InputError(f"--out '{out_dir}' is being written by another run") from None
-        try:
-            yield
-        finally:
-            lock.unlink(missing_ok=True)
-            fcntl.flock(fd, fcntl.LOCK_UN)
-    finally:
-        os.close(fd)
 
 
 def library_versions(dists: tuple[str, ...]) -> dict[str, str | None]:

@@ -24,6 +24,8 @@ import json
 import logging
 import math
 import re
+import signal
+import threading
 import time
 import zlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -36,6 +38,7 @@ import numpy as np
 
 from robot_safety.config import ScenarioConfig, load_config
 from robot_safety.errors import ConfigError, InputError
+from robot_safety.fileio import LOCK_NAME, locked_out_dir
 
 #: ``runs.csv`` columns before the sampled values, and after them.
 LEAD_COLUMNS: tuple[str, ...] = ("run", "filter", "seed")
@@ -319,12 +322,20 @@ def truthy(value: Any) -> bool:
 
 
 def read_rows(path: Path) -> list[dict[str, Any]]:
-    """The rows of a ``runs.csv`` (an incomplete last line, from a kill, is dropped)."""
+    """The rows of a ``runs.csv``, one per run and filter.
+
+    An incomplete last line (from a kill) is dropped, and a run and filter written twice (two
+    sweeps at once into the folder, before they were locked out of each other) counts once:
+    a run is a function of the study and its index, so the copies are equal.
+    """
     if not path.is_file():
         return []
     with path.open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
-    return [r for r in rows if r.get("time_s") not in (None, "")]
+        rows = [r for r in csv.DictReader(fh) if r.get("time_s") not in (None, "")]
+    first: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in rows:
+        first.setdefault((r["run"], r["filter"]), r)
+    return list(first.values())
 
 
 def prepare_out(out: Path, study: Study) -> None:
@@ -343,7 +354,7 @@ def prepare_out(out: Path, study: Study) -> None:
             diff = [k for k in mine if old.get(k) != mine[k]]
             raise InputError(f"--out '{out}' holds another study (different {', '.join(diff)});"
                              f" use a new folder")
-    elif out.is_dir() and any(out.iterdir()):
+    elif out.is_dir() and any(p.name != LOCK_NAME for p in out.iterdir()):
         raise InputError(f"--out '{out}' is not empty and holds no sweep (no study.json)")
     out.mkdir(parents=True, exist_ok=True)
     marker.write_text(json.dumps(asdict(study), indent=1) + "\n", encoding="utf-8")
@@ -376,19 +387,20 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None, address: s
     if not validated:
         validate_study(study)
     prepare_out(out, study)
-    csv_path = out / "runs.csv"
-    rows = read_rows(csv_path)
-    done = {(int(r["run"]), r["filter"]) for r in rows}
-    todo = [(i, f) for i in range(study.runs) for f in study.filters if (i, f) not in done]
-    columns = [*LEAD_COLUMNS, *(k for k, _ in study.vary), *RESULT_COLUMNS]
-    if todo:
-        _execute(study, todo, csv_path, columns, rows, workers, address, progress, on_row)
-    rows = read_rows(csv_path)
-    summary = statistics(rows, study)
-    (out / "sweep.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
-    from robot_safety.sweep_report import write_sweep_report
+    with locked_out_dir(out):  # one sweep at a time appends to a study's runs.csv
+        csv_path = out / "runs.csv"
+        rows = read_rows(csv_path)
+        done = {(int(r["run"]), r["filter"]) for r in rows}
+        todo = [(i, f) for i in range(study.runs) for f in study.filters if (i, f) not in done]
+        columns = [*LEAD_COLUMNS, *(k for k, _ in study.vary), *RESULT_COLUMNS]
+        if todo:
+            _execute(study, todo, csv_path, columns, rows, workers, address, progress, on_row)
+        rows = read_rows(csv_path)
+        summary = statistics(rows, study)
+        (out / "sweep.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
+        from robot_safety.sweep_report import write_sweep_report
 
-    write_sweep_report(summary, rows, out)
+        write_sweep_report(summary, rows, out)
     return summary
 
 
@@ -403,11 +415,17 @@ def _execute(study: Study, todo: list[tuple[int, str]], csv_path: Path, columns:
             from None
     started_here = not ray.is_initialized()
     if started_here:
+        # ray.init replaces the SIGTERM handler with its own exit (and its core's stack
+        # dump); the caller's stays, so SIGTERM interrupts the sweep as Ctrl-C does
+        main = threading.current_thread() is threading.main_thread()
+        on_term = signal.getsignal(signal.SIGTERM) if main else None
         if address:
             ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
                      logging_level=logging.WARNING)
+        if on_term is not None:
+            signal.signal(signal.SIGTERM, on_term)
     task = ray.remote(num_cpus=1, max_retries=2)(run_one)
     pending = {task.remote(study, i, f): (i, f) for i, f in todo}
     new_file = not csv_path.is_file() or csv_path.stat().st_size == 0

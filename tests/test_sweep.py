@@ -313,3 +313,54 @@ def test_cli_summary_line_counts_the_runs_that_never_touched(tmp_path):
     assert r.returncode == 0, r.stderr
     line = next(x for x in r.stdout.splitlines() if x.strip().startswith("acbf"))
     assert "violating runs 0/2" in line and line.endswith("no contact 2"), line
+
+
+def test_a_second_sweep_into_a_busy_folder_is_refused_and_copies_count_once(tmp_path):
+    from robot_safety.fileio import locked_out_dir
+    from robot_safety.sweep import read_rows
+
+    s = study(runs=1)
+    out = tmp_path / "busy"
+    with locked_out_dir(out):  # another sweep is writing it
+        with pytest.raises(InputError, match="being written by another run"):
+            run_sweep(s, out)
+    assert not (out / "runs.csv").exists()
+    # a runs.csv that holds a row twice (written before sweeps were locked out) counts it once
+    out.joinpath("runs.csv").write_text(
+        "run,filter,time_s,x\n0,cbf,0.1,a\n1,cbf,0.1,b\n0,cbf,0.1,a\n", encoding="utf-8")
+    assert [(r["run"], r["x"]) for r in read_rows(out / "runs.csv")] == [("0", "a"), ("1", "b")]
+
+
+def test_sigterm_interrupts_a_sweep_cleanly_and_it_resumes(tmp_path):
+    """SIGTERM acts as Ctrl-C (Ray's own handler would exit with a stack dump): one line,
+    exit 130, the finished rows kept, nothing of the local Ray left, and the rerun completes."""
+    pytest.importorskip("ray")
+    import signal
+    import time
+
+    from _procs import session_processes
+
+    out = tmp_path / "s"
+    cmd = [sys.executable, "-m", "robot_safety", "sweep", "paper_case2", "--filters",
+           "cbf,gpracbf", "--runs", "6", "--set", "sim.duration=2", "--workers", "1", "--out",
+           str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    deadline = time.time() + 180
+    while time.time() < deadline and len(_rows(out) if (out / "runs.csv").exists() else []) < 2:
+        time.sleep(0.1)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("robot-safety: interrupted; the finished runs")
+    assert "SIGTERM received" not in err and "Traceback" not in err
+    kept = len(_rows(out))
+    assert 2 <= kept < 12
+    for _ in range(100):  # the local Ray ends with the command
+        if not session_processes(p.pid):
+            break
+        time.sleep(0.1)
+    assert session_processes(p.pid) == []
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert len(_rows(out)) == 12 and len({(x["run"], x["filter"]) for x in _rows(out)}) == 12

@@ -87,20 +87,21 @@ class ForceLowerBound:
         """
         if sl is None:
             sl = self.gp.stiffness_slice(max(x, 0.0))
-        m, v = sl.mean, sl.var
-        sd = math.sqrt(v[0] + self.floor2)
-        dsd = v[1] / (2.0 * sd)
-        ddsd = (0.5 * v[2] - dsd * dsd) / sd
+        m, v = sl.mean.tolist(), sl.var.tolist()
+        return self.kappa_values(m[0], m[1], m[2], v[0], v[1], v[2])
+
+    def kappa_values(self, m0: float, m1: float, m2: float, v0: float, v1: float, v2: float,
+                     ) -> tuple[float, float, float]:
+        """``kappa`` and its derivatives from the slice's mean and variance terms (floats)."""
+        sd = math.sqrt(v0 + self.floor2)
+        dsd = v1 / (2.0 * sd)
+        ddsd = (0.5 * v2 - dsd * dsd) / sd
         b = self.beta
-        return (float(self.theta[0] - m[0] + b * sd), float(-m[1] + b * dsd),
-                float(-m[2] + b * ddsd))
+        return float(self.theta[0]) - m0 + b * sd, -m1 + b * dsd, -m2 + b * ddsd
 
     def static(self, x: float, sl: StiffnessSlice | None = None) -> StaticBound:
         """``l``, ``l'``, ``l''`` at penetration ``x``; linear for ``x <= 0`` (``C^1`` at 0)."""
-        kap, dkap, ddkap = self.kappa_terms(x, sl)
-        if x <= 0.0:
-            return StaticBound(-x * kap, -kap, 0.0, kap)
-        return StaticBound(-x * kap, -kap - x * dkap, -2.0 * dkap - x * ddkap, kap)
+        return StaticBound(*static_values(x, *self.kappa_terms(x, sl)))
 
     def at_state(self, x: float, xdot: float, mu: float, sd: float) -> float:
         """:meth:`at_states` at one state ``(x, xdot)`` from the residual's ``mu`` and ``sd``."""
@@ -122,6 +123,14 @@ class ForceLowerBound:
         sd = np.sqrt(sd * sd + self.floor2 * S[:, 0] ** 2)
         out = -(S @ self.theta) + mu - self.beta * sd
         return np.where(S[:, 0] > 0.0, np.minimum(out, 0.0), 0.0)
+
+
+def static_values(x: float, kap: float, dkap: float, ddkap: float,
+                  ) -> tuple[float, float, float, float]:
+    """``(l, l', l'', kappa)`` at ``x`` from ``kappa`` and its derivatives (at ``max(x, 0)``)."""
+    if x <= 0.0:
+        return -x * kap, -kap, 0.0, kap
+    return -x * kap, -kap - x * dkap, -2.0 * dkap - x * ddkap, kap
 
 
 @dataclass(frozen=True)

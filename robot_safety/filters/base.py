@@ -26,7 +26,7 @@ from robot_safety.solvers.problem import finalize
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class FilterOutput:
     """One step of a safety filter.
 

@@ -30,7 +30,7 @@ import numpy as np
 from robot_safety.config import ForceBoundConfig
 from robot_safety.filters.base import FilterOutput, SafetyFilter, StepRecord
 from robot_safety.filters.windows import held_mean, trapezoid_mean
-from robot_safety.force_bound import ForceLowerBound, HOCBFTerms, hocbf_terms
+from robot_safety.force_bound import ForceLowerBound, HOCBFTerms, static_values
 from robot_safety.gp import ADPGaussianProcess
 from robot_safety.gp.varying import FitGrid, StiffnessSlice, VaryingCoefficientGP
 from robot_safety.plants.base import AxisState
@@ -156,14 +156,21 @@ class ForceBoundFilter(SafetyFilter):
 
         ``sl``: the force GP's stiffness slice at ``max(x, 0)`` if already computed.
         """
-        t = hocbf_terms(self.bound.static(meas.x, sl), meas.xdot, self.f_limit, self.alpha1)
+        kap = self.bound.kappa_terms(meas.x, sl)
+        return HOCBFTerms(*self._terms(meas.x, meas.xdot, *kap))
+
+    def _terms(self, x: float, v: float, kap: float, dkap: float, ddkap: float,
+               ) -> tuple[float, float, float, float]:
+        """:meth:`terms` in floats from ``kappa`` and its derivatives: ``(h0, h0', h0'', psi)``."""
+        value, dl, ddl, _ = static_values(x, kap, dkap, ddkap)
+        h0 = value - self.f_limit
+        psi = h0 + dl * v / self.alpha1
         if self.sigma_x == 0.0 and self.sigma_v == 0.0:
-            return t
-        slope = abs(t.dh0)
+            return h0, dl, ddl, psi
+        slope = abs(dl)
         beta = self.cfg.beta
         dx = beta * self.sigma_x * slope
-        return HOCBFTerms(t.h0 - dx, t.dh0, t.ddh0,
-                          t.psi - dx - beta * self.sigma_v * slope / self.alpha1)
+        return h0 - dx, dl, ddl, psi - dx - beta * self.sigma_v * slope / self.alpha1
 
     def build(self, meas: AxisState, u_nom: float, sl: StiffnessSlice | None = None,
               ) -> tuple[ScalarSafetyProblem, HOCBFTerms]:
@@ -171,38 +178,43 @@ class ForceBoundFilter(SafetyFilter):
 
         ``sl`` as in :meth:`terms`.
         """
-        t = self.terms(meas, sl)
-        v = meas.xdot
-        g = t.dh0 / self.alpha1
-        pred = self.accel_gp.predict((meas.x, v))
-        m0, m1 = float(pred.mean[0]), float(pred.mean[1])
-        a = (t.dh0 * v + t.ddh0 * v * v / self.alpha1 + g * (meas.f / self.mass + m0)
-             + self.alpha2 * t.psi)
-        b = g * (1.0 / self.mass + m1)
+        t = self._terms(meas.x, meas.xdot, *self.bound.kappa_terms(meas.x, sl))
+        return self._problem(meas, u_nom, t), HOCBFTerms(*t)
+
+    def _problem(self, meas: AxisState, u_nom: float,
+                 t: tuple[float, float, float, float]) -> ScalarSafetyProblem:
+        """The SOCP from the barrier terms ``(h0, h0', h0'', psi)`` (see the module docstring)."""
+        _, dh0, ddh0, psi = t
+        v, f, mass, alpha1, alpha2 = meas.xdot, meas.f, self.mass, self.alpha1, self.alpha2
+        g = dh0 / alpha1
+        m0, m1, r00, r01, r11 = self.accel_gp.predict_values(meas.x, v)
+        a = dh0 * v + ddh0 * v * v / alpha1 + g * (f / mass + m0) + alpha2 * psi
+        gain = 1.0 / mass + m1
         # velocity barrier xdot <= max_speed (gain alpha2) on the mean acceleration model: an
         # upper input bound. Bounded speed keeps the curvature term h_0'' xdot^2 / alpha_1 within
         # the input's reach where the learned bound bends (at the edge of the data).
-        gain = 1.0 / self.mass + m1
         u_hi = self.u_max
         if gain > 0.0:
-            u_cap = (self.alpha2 * (self.cfg.max_speed - v) - meas.f / self.mass - m0) / gain
+            u_cap = (alpha2 * (self.cfg.max_speed - v) - f / mass - m0) / gain
             u_hi = min(u_hi, max(u_cap, self.u_min))
-        prob = ScalarSafetyProblem(u_nom=u_nom, a=a, b=b, u_min=self.u_min, u_max=u_hi,
-                                   beta=self.cfg.accel_beta, R=abs(g) * pred.chol)
-        return prob, t
+        ag = abs(g)
+        return ScalarSafetyProblem.cone(u_nom, a, g * gain, self.u_min, u_hi, self.cfg.accel_beta,
+                                        ag * r00, ag * r01, ag * r11)
 
     def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
-        sl, mu, sd = self.force_gp.query(meas.x, meas.xdot)
-        prob, terms = self.build(meas, u_nom, sl)
+        x = meas.x
+        m0, m1, m2, v0, v1, v2, mu, sd = self.force_gp.query_values(x, meas.xdot)
+        t = self._terms(x, meas.xdot, *self.bound.kappa_values(m0, m1, m2, v0, v1, v2))
+        prob = self._problem(meas, u_nom, t)
         try:
             sol = self._solve(prob)
         except Exception as exc:  # a backend failure must not stop the robot: fall back
             log.warning("%s: solver failed (%s); applying the fallback input", self.name, exc)
             sol = finalize(prob, None, f"solver error: {type(exc).__name__}", "error", 0.0)
-        f_bound = self.bound.at_state(meas.x, meas.xdot, mu, sd) \
-            - self.cfg.beta * self.sigma_x * abs(terms.dh0)
-        return FilterOutput(u=sol.u, feasible=sol.feasible, h=terms.h0,
+        f_bound = self.bound.at_state(x, meas.xdot, mu, sd) \
+            - self.cfg.beta * self.sigma_x * abs(t[1])
+        return FilterOutput(u=sol.u, feasible=sol.feasible, h=t[0],
                             constraint=sol.constraint, gp_mu=mu, gp_sigma=sd,
                             status=sol.status, f_bound=f_bound)
 

@@ -60,15 +60,20 @@ def theorem_beta(rkhs_bound: float, info_gain: float, n_points: int, delta: floa
 
 def _chol2(S: np.ndarray) -> np.ndarray:
     """Upper-triangular ``R`` with ``R^T R = S`` for a symmetric 2x2 ``S`` (PSD-clipped)."""
-    s00 = max(float(S[0, 0]), 0.0)
-    s01 = float(S[0, 1])
-    s11 = max(float(S[1, 1]), 0.0)
-    tiny = 1e-12 * (1.0 + s00 + s11)
-    if s00 <= tiny:
-        return np.array([[0.0, 0.0], [0.0, math.sqrt(s11)]])
+    r00, r01, r11 = chol2_values(float(S[0, 0]), float(S[0, 1]), float(S[1, 1]))
+    return np.array([[r00, r01], [0.0, r11]])
+
+
+def chol2_values(s00: float, s01: float, s11: float) -> tuple[float, float, float]:
+    """``(r00, r01, r11)`` of :func:`_chol2` for ``S = [[s00, s01], [s01, s11]]``, in floats."""
+    s00 = s00 if s00 > 0.0 else 0.0
+    s11 = s11 if s11 > 0.0 else 0.0
+    if s00 <= 1e-12 * (1.0 + s00 + s11):
+        return 0.0, 0.0, math.sqrt(s11)
     r00 = math.sqrt(s00)
     r01 = s01 / r00
-    return np.array([[r00, r01], [0.0, math.sqrt(max(s11 - r01 * r01, 0.0))]])
+    d = s11 - r01 * r01
+    return r00, r01, math.sqrt(d) if d > 0.0 else 0.0
 
 
 def robust_cholesky(K: np.ndarray) -> np.ndarray:
@@ -210,7 +215,9 @@ class ADPGaussianProcess:
                                  np.ones(self.n_points)])
             G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
             FA = np.hstack([self.lowrank.factor, self._alpha[:, None]])
-            self._fast = (np.ascontiguousarray(H), W, FA, G, inv_l2)
+            self._fast = (np.ascontiguousarray(H), W, FA, G, inv_l2,
+                          (float(inv_l2[0]), float(inv_l2[1]), float(G[0, 0]), float(G[1, 1]),
+                           self.lowrank.rank, np.empty(4), np.empty((2, self.n_points))))
         return self._fast
 
     def predict(self, s: np.ndarray | tuple[float, float], exact: bool = False,
@@ -226,18 +233,40 @@ class ADPGaussianProcess:
         if self.n_points == 0:
             G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
             return GPPrediction(np.zeros(2), _chol2(G))
-        H, W, FA, G, inv_l2 = self._prepare_fast()
-        s0, s1 = float(s[0]), float(s[1])
-        z = H @ np.array([1.0, s0, s1, -0.5 * (s0 * s0 * inv_l2[0] + s1 * s1 * inv_l2[1])])
-        np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
-        np.exp(z, out=z)
-        Ks = W * z  # (2, N): k_*Y
         if exact:
+            H, W, FA, G, inv_l2, _ = self._prepare_fast()
+            s0, s1 = float(s[0]), float(s[1])
+            z = H @ np.array([1.0, s0, s1, -0.5 * (s0 * s0 * inv_l2[0] + s1 * s1 * inv_l2[1])])
+            np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
+            np.exp(z, out=z)
+            Ks = W * z  # (2, N): k_*Y
             Kinv = cho_solve((self._L, True), np.eye(self.n_points))
             return GPPrediction(Ks @ self._alpha, _chol2(G - Ks @ Kinv @ Ks.T))
-        PA = Ks @ FA  # (2, r + 1): projections and the mean
-        P = PA[:, :-1]
-        return GPPrediction(PA[:, -1], _chol2(G - P @ P.T))
+        m0, m1, r00, r01, r11 = self.predict_values(float(s[0]), float(s[1]))
+        return GPPrediction(np.array([m0, m1]), np.array([[r00, r01], [0.0, r11]]))
+
+    def predict_values(self, s0: float, s1: float) -> tuple[float, float, float, float, float]:
+        """:meth:`predict` (the projected posterior) in plain floats: the filter's hot path.
+
+        Returns ``(m0, m1, r00, r01, r11)``: ``mu(u) = m0 + m1 u`` and ``R = [[r00, r01], [0,
+        r11]]``. One (N, 4) x (4,) product for the correlations, one (2, N) x (N, r + 1) for
+        the projections and the means.
+        """
+        if self.n_points == 0:
+            p = self.predict((s0, s1))
+            return (0.0, 0.0, float(p.chol[0, 0]), float(p.chol[0, 1]), float(p.chol[1, 1]))
+        H, W, FA, _, _, (il0, il1, g00, g11, r, phi, Ks) = self._prepare_fast()
+        phi[1], phi[2], phi[3] = s0, s1, -0.5 * (s0 * s0 * il0 + s1 * s1 * il1)
+        phi[0] = 1.0
+        z = np.dot(H, phi)
+        np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
+        np.exp(z, out=z)
+        np.multiply(W, z, out=Ks)  # (2, N): k_*Y
+        PA = np.dot(Ks, FA)  # (2, r + 1): projections and the mean
+        P = PA[:, :r]
+        g = (P @ P.T).ravel().tolist()
+        m = PA[:, r].tolist()
+        return (m[0], m[1], *chol2_values(g00 - g[0], -g[1], g11 - g[3]))
 
     def predict_batch(self, S: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation at many ``(s_i, u_i)``, shapes (M,), (M,)."""

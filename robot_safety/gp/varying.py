@@ -285,13 +285,15 @@ class VaryingCoefficientGP:
                     full_exp + [z0, z0, z0, w, a2 * a2 * V]]
             M = np.hstack([np.vstack(r) for r in rows])  # (11, 4N)
             FA = np.hstack([self.lowrank.factor, self._alpha[:, None]])  # projections | mean
+            phi = np.zeros((2, 11))
+            phi[0, 0] = phi[1, 6] = 1.0
             self._query_cache = (M, np.empty((2, 4 * n)), FA, n,
-                                 1.0 / lx**2, 1.0 / lv**2, a1 * a1, a2 * a2)
+                                 1.0 / lx**2, 1.0 / lv**2, a1 * a1, a2 * a2, phi, phi.reshape(-1))
         return self._query_cache
 
     def query(self, x: float, xdot: float, exact: bool = False,
               ) -> tuple[StiffnessSlice, float, float]:
-        """One control step's posterior: one (2, 11) x (11, 4N) product and its forms.
+        """One control step's posterior: :meth:`query_values` as a slice and two floats.
 
         Returns :meth:`stiffness_slice` at ``(max(x, 0), 0)`` and the residual's mean and
         standard deviation at ``(x, xdot)``. The means are exact. By default the variances are
@@ -300,34 +302,46 @@ class VaryingCoefficientGP:
         matrix so that they are those of one smooth function; ``exact=True`` uses the full
         inverse (the reference of the tests).
         """
+        m0, m1, m2, v0, v1, v2, mu, sd = self.query_values(x, xdot, exact)
+        return StiffnessSlice(np.array([m0, m1, m2]), np.array([v0, v1, v2])), mu, sd
+
+    def query_values(self, x: float, xdot: float, exact: bool = False,
+                     ) -> tuple[float, float, float, float, float, float, float, float]:
+        """:meth:`query` in plain floats (the filter's hot path): one (2, 11) x (11, 4N) product.
+
+        Returns ``(m, m', m'', v, v', v'')`` of the stiffness slice at ``max(x, 0)`` and the
+        residual's mean and standard deviation at ``(x, xdot)``.
+        """
         if self.n_points == 0:
             a1, a2 = self.amplitudes
-            return (StiffnessSlice(np.zeros(3), np.array([a1 * a1, 0.0, 0.0])), 0.0,
+            return (0.0, 0.0, 0.0, a1 * a1, 0.0, 0.0, 0.0,
                     math.sqrt((a1 * x) ** 2 + (a2 * xdot) ** 2))
-        M, out, FA, n, il2, iv2, a1s, a2s = self._query_constants()
+        M, out, FA, n, il2, iv2, a1s, a2s, phi, a = self._query_constants()
         xs = x if x > 0.0 else 0.0
         t = xs * il2
-        np.dot(np.array([[1.0, xs, x, xdot, -0.5 * xs * xs * il2,
-                          -0.5 * (x * x * il2 + xdot * xdot * iv2), 0.0, 0.0, 0.0, 0.0, 0.0],
-                         [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, t, t * t, x, xdot]]), M, out=out)
+        # phi's rows: [1, x_s, x, xdot, -x_s^2 / 2 l_x^2, -|s / l|^2 / 2, 0...] for the
+        # exponents, [0..., 1, t, t^2, x, xdot] for the polynomials (constants set once)
+        a[1], a[2], a[3] = xs, x, xdot
+        a[4], a[5] = -0.5 * xs * xs * il2, -0.5 * (x * x * il2 + xdot * xdot * iv2)
+        a[18], a[19], a[20], a[21] = t, t * t, x, xdot
+        np.dot(phi, M, out=out)
         z = out[0]
         np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
         np.exp(z, out=z)
-        C = np.multiply(z, out[1]).reshape(4, n)  # rows c_0, c_1, c_2, k
+        np.multiply(z, out[1], out=z)
+        C = z.reshape(4, n)  # rows c_0, c_1, c_2, k
         if exact:
-            m = C @ self._alpha  # exact means: c_0, c_1, c_2, k . alpha
-            G = C @ (self._Kinv @ C.T)
+            m = (C @ self._alpha).tolist()  # exact means: c_0, c_1, c_2, k . alpha
+            g = (C @ (self._Kinv @ C.T)).ravel().tolist()
         else:
             PA = C @ FA  # (4, r + 1): the projections, and the exact means in the last column
-            m = PA[:, -1]
+            m = PA[:, -1].tolist()
             P = PA[:, :-1]
-            G = P @ P.T
-        v0 = a1s - float(G[0, 0])
-        var = a1s * x * x + a2s * xdot * xdot - float(G[3, 3])
-        return (StiffnessSlice(m[:3].copy(), np.array([v0 if v0 > 0.0 else 0.0,
-                                                 -2.0 * float(G[1, 0]),
-                                                 -2.0 * (float(G[2, 0]) + float(G[1, 1]))])),
-                float(m[3]), math.sqrt(var) if var > 0.0 else 0.0)
+            g = (P @ P.T).ravel().tolist()
+        v0 = a1s - g[0]  # g: the 4x4 Gram matrix, row-major
+        var = a1s * x * x + a2s * xdot * xdot - g[15]
+        return (m[0], m[1], m[2], v0 if v0 > 0.0 else 0.0, -2.0 * g[4], -2.0 * (g[8] + g[5]),
+                m[3], math.sqrt(var) if var > 0.0 else 0.0)
 
     # -- hyper-parameter fitting ----------------------------------------------------------
     def log_marginal_likelihood(self) -> float:

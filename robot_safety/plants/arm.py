@@ -226,18 +226,21 @@ class ArmPlant(AxisPlant):
         self._kp_posture, self._kd_posture = pc.kp_posture, pc.kd_posture
         self._damping_6 = JACOBIAN_DAMPING * np.eye(6)
         self._jjt = np.empty((6, 6))  # J J^T + lambda^2 I, factored in place each step
+        self._jjt_diag = self._jjt.reshape(-1)[::7]  # a view of its diagonal
+        self._n6 = np.concatenate([self._normal_in_world, np.zeros(3)])  # n6 @ J = n^T J_lin
         self._zeros_nv = np.zeros(self._nv)
-        # the task acceleration as one product: a_task = A [p_hat, twist_hat, y, 1] (+ the
-        # orientation error), and the posture's qdd_0 = B [q_m, v_m] + c
+        # the task acceleration as one product: a_task = A [p_hat, twist_hat, y, 1, e_R] with
+        # e_R the orientation error, and the posture's qdd_0 = B [q_m, v_m] + c
         kp, kd, n = self._kp_pose, self._kd_pose, self._normal_in_world
-        A = np.zeros((6, 11))
+        A = np.zeros((6, 14))
         A[:3, 0:3] = -kp * self._P_tangent
         A[:3, 3:6] = -kd * self._P_tangent
         A[:3, 9] = -n
         A[:3, 10] = kp * (self._P_tangent @ self._p_ref_in_world)
         A[3:, 6:9] = -kd * np.eye(3)
+        A[3:, 11:14] = kp * np.eye(3)
         self._A_task = A
-        self._z_task = np.zeros(11)
+        self._z_task = np.zeros(14)
         self._z_task[10] = 1.0
         nv = self._nv
         self._B_posture = np.hstack([-self._kp_posture * np.eye(nv),
@@ -283,7 +286,7 @@ class ArmPlant(AxisPlant):
         """
         tau = self._inner_loop((u + self._f_meas) / self.mass)
         tau_max = self._tau_max
-        if (np.abs(tau) > tau_max).any():
+        if np.count_nonzero(np.abs(tau) > tau_max):  # count_nonzero: the cheapest "any"
             self._saturated_steps += 1
             tau = np.clip(tau, -tau_max, tau_max)
         if self._faults.torque_scale != 1.0:  # an actuator gain error the controller ignores
@@ -302,7 +305,7 @@ class ArmPlant(AxisPlant):
             self._q = pin.integrate(model, self._q, h * self._v)
             at_stop = self._end_stops()
             self._true_kinematics()
-        if (np.abs(self._v) > self._v_max).any():
+        if np.count_nonzero(np.abs(self._v) > self._v_max):
             self._velocity_steps += 1
         if at_stop:
             self._position_limit_steps += 1
@@ -346,7 +349,7 @@ class ArmPlant(AxisPlant):
         """
         q, v = self._q, self._v
         low, high = q < self._q_lower, q > self._q_upper
-        if not (low.any() or high.any()):
+        if not (np.count_nonzero(low) or np.count_nonzero(high)):
             return False
         self._q = np.clip(q, self._q_lower, self._q_upper)
         self._v = np.where((low & (v < 0.0)) | (high & (v > 0.0)), 0.0, v)
@@ -417,7 +420,7 @@ class ArmPlant(AxisPlant):
         model, data = self._model, self._data
         pin.computeJointJacobians(model, data, self._q)
         jac = pin.getFrameJacobian(model, data, self._fid, LWA)  # also updates oMf[fid]
-        self._jn = jac[:3].T @ self._normal_in_world  # J_lin^T n, (nv,)
+        self._jn = self._n6 @ jac  # J_lin^T n, (nv,)
         self._p_tcp_in_world = data.oMf[self._fid].translation.copy()
         self._x = self._n_dot_p_surface - float(self._normal_in_world @ self._p_tcp_in_world)
         self._xdot = -float(self._jn @ self._v)
@@ -452,7 +455,7 @@ class ArmPlant(AxisPlant):
     def _task_solve(self, jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """``(J J^T + lambda^2 I)^-1 rhs`` by Cholesky (LAPACK ``dposv``) in a kept buffer."""
         A = np.dot(jac, jac.T, out=self._jjt)
-        A.flat[::7] += JACOBIAN_DAMPING
+        np.add(self._jjt_diag, JACOBIAN_DAMPING, out=self._jjt_diag)
         _, sol, info = dposv(A, rhs, lower=1, overwrite_a=1)
         if info != 0:  # not positive definite (cannot happen with the damping): LU instead
             return np.linalg.solve(jac @ jac.T + self._damping_6, rhs)
@@ -464,12 +467,12 @@ class ArmPlant(AxisPlant):
         z[0:3] = self._p_hat
         z[3:9] = self._twist_hat
         z[9] = y
-        a_task = self._A_task @ z  # P_t (kp (p_ref - p) - kd v) - y n, and -kd omega
-        a_task[3:] += self._kp_pose * pin.log3(self._R_ref_in_world @ self._R_hat.T)
+        z[11:14] = pin.log3(self._R_ref_in_world @ self._R_hat.T)  # orientation error
+        a_task = self._A_task @ z  # P_t (kp (p_ref - p) - kd v) - y n, -kd omega + kp e_R
         jac = self._jac_hat
         qdd_posture = self._B_posture @ self._z_m + self._c_posture  # kp (q0 - q) - kd v
         rhs = a_task - self._drift_hat - jac @ qdd_posture
         qdd = qdd_posture + jac.T @ self._task_solve(jac, rhs)
         tau = pin.rnea(self._model_hat, self._data_hat, self._q_m, self._v_m, qdd)
-        tau += self._f_meas * (self._normal_in_world @ jac[:3])  # + J_lin^T (-F_hat)
+        tau += self._f_meas * (self._n6 @ jac)  # + J_lin^T (-F_hat)
         return tau

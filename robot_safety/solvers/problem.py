@@ -47,6 +47,20 @@ class ScalarSafetyProblem:
         object.__setattr__(self, "_r", r)
         object.__setattr__(self, "_qp", self.beta == 0.0 or not any(r))
 
+    @classmethod
+    def cone(cls, u_nom: float, a: float, b: float, u_min: float, u_max: float, beta: float,
+             r00: float, r01: float, r11: float) -> ScalarSafetyProblem:
+        """The problem with ``R = [[r00, r01], [0, r11]]`` from plain floats (a filter's hot path).
+
+        The same object as the constructor builds (equal to it), in a third of the time: the
+        fields are stored at once rather than one frozen assignment each.
+        """
+        p = object.__new__(cls)
+        p.__dict__.update(u_nom=u_nom, a=a, b=b, u_min=u_min, u_max=u_max, beta=beta,
+                          R=np.array([[r00, r01], [0.0, r11]]), _r=[r00, r01, 0.0, r11],
+                          _qp=beta == 0.0 or not (r00 or r01 or r11))
+        return p
+
     @property
     def is_qp(self) -> bool:
         """True when the cone term vanishes."""
@@ -76,7 +90,7 @@ class ScalarSafetyProblem:
         return 1.0 + abs(self.a) + (abs(self.b) + cone) * umax
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Solution:
     """Result of one solve.
 

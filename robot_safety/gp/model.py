@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
@@ -116,7 +117,7 @@ class ADPGaussianProcess:
         self.Z = np.zeros(0)
         self._L: np.ndarray = np.zeros((0, 0))
         self._alpha: np.ndarray = np.zeros(0)
-        self._fast: tuple[np.ndarray, ...] | None = None
+        self._fast: tuple[Any, ...] | None = None
         self._lowrank: ProjectedPosterior | None = None  # of the inputs and hyper-parameters
 
     # -- hyper-parameters ---------------------------------------------------------------
@@ -199,7 +200,7 @@ class ADPGaussianProcess:
                                                np.full(self.n_points, self.noise_std**2))
         return self._lowrank
 
-    def _prepare_fast(self) -> tuple[np.ndarray, ...]:
+    def _prepare_fast(self) -> tuple[Any, ...]:
         """Per-data constants of :meth:`predict`: the exponent map and the weights.
 
         ``log r_i(s) = -|s_i / l|^2 / 2 + (s_i / l^2) . s - |s / l|^2 / 2`` is one (N, 4)

@@ -104,6 +104,9 @@ _HEAD_LENGTH_M = 0.035  # [m] cone length of an arrow longer than twice this
 _LIMIT_MARK_RADIUS_M = 0.035  # [m] the disc marking |f_limit| on the arrow's axis
 _LIMIT_MARK_COLOR = 0x111827
 _COMPRESS_BYTES = 4096  # commands larger than this are gzip-compressed in the page
+#: zlib level of those: 3 packs the Panda's meshes to 4.28 MB in 0.21 s, where 6 takes 0.67 s
+#: for 3.99 MB (and 1 takes 0.10 s for 4.51 MB)
+_GZIP_LEVEL = 3
 _TINY_SCALE = 1e-4  # scale of a hidden arrow part (a zero scale gives singular matrices)
 _LABEL_HEIGHT_M = 0.85  # [m] label height above the arm's base
 _LABEL_WIDTH_M = 0.36  # [m] (text heights scale with it)
@@ -448,7 +451,7 @@ class _Scene:
                 self.clone(first, lowered["path"])
                 return
         if len(data) > _COMPRESS_BYTES:
-            self.steps.append(("gz", base64.b64encode(gzip.compress(data, 6, mtime=0))
+            self.steps.append(("gz", base64.b64encode(gzip.compress(data, _GZIP_LEVEL, mtime=0))
                                .decode("ascii")))
         else:
             self.steps.append(("cmd", base64.b64encode(data).decode("ascii")))
@@ -483,14 +486,7 @@ def _build_scene(trajs: dict[str, dict[str, Any]], fps: float) -> _Scene:
         window.reuse = (f"{first}/arm", f"{root}/arm") if first != root else None
         viz.loadViewerModel(rootNodeName=root[len("/meshcat/"):] + "/arm")
         window.reuse = None
-        frames: list[dict[str, np.ndarray]] = []
-        for i in idx:
-            window.frame = {}
-            viz.display(traj["q"][i])
-            frames.append(window.frame)
-        window.frame = None
-        for node in frames[0]:
-            matrices = np.array([f[node] for f in frames])  # (frames, 4, 4)
+        for node, matrices in _placements(viz, window, traj["q"][idx]).items():  # (frames, 4, 4)
             scale = np.linalg.norm(matrices[:, :3, :3], axis=1)  # column norms: the mesh scale
             rotations = matrices[:, :3, :3] / scale[:, None, :]
             scene.send(SetTransform(matrices[0], _path(node)))
@@ -514,6 +510,48 @@ def _build_scene(trajs: dict[str, dict[str, Any]], fps: float) -> _Scene:
     _set_camera(scene, trajs, offsets, camera_direction)
     scene.send(SetAnimation(scene.animation, play=True, repetitions=1))
     return scene
+
+
+def _placements(viz: MeshcatVisualizer, window: _RecordingWindow, qs: np.ndarray,
+                ) -> dict[str, np.ndarray]:
+    """Each geometry's scaled placement at every configuration of ``qs``: node -> (F, 4, 4).
+
+    What :meth:`MeshcatVisualizer.display` sends per frame (``oMg`` times the mesh scale),
+    computed without a meshcat command per geometry and frame: the first frame goes through
+    ``display`` (it names the nodes, in the visualizer's order), the rest are Pinocchio's
+    placements times the same scale matrices, the same arithmetic.
+    """
+    window.frame = {}
+    viz.display(qs[0])
+    nodes, window.frame = list(window.frame), None
+    model, data = viz.model, viz.data
+    gmodel, gdata = viz.visual_model, viz.visual_data
+    objs = list(gmodel.geometryObjects)
+    if len(nodes) != len(objs) or any(
+            type(o.geometry).__name__ in ("Plane", "Halfspace") for o in objs):
+        return _placements_by_display(viz, window, qs)  # not one node per mesh: the slow way
+    ids = [gmodel.getGeometryId(o.name) for o in objs]
+    scales = [np.diag(np.concatenate((np.asarray(o.meshScale, dtype=float).ravel(), [1.0])))
+              for o in objs]
+    out = np.empty((len(objs), len(qs), 4, 4))
+    for f, q in enumerate(qs):
+        pin.forwardKinematics(model, data, q)
+        pin.updateGeometryPlacements(model, data, gmodel, gdata)
+        for g, (gid, S) in enumerate(zip(ids, scales, strict=True)):
+            out[g, f] = gdata.oMg[gid].homogeneous @ S
+    return dict(zip(nodes, out, strict=True))
+
+
+def _placements_by_display(viz: MeshcatVisualizer, window: _RecordingWindow, qs: np.ndarray,
+                           ) -> dict[str, np.ndarray]:
+    """:func:`_placements` through ``display`` at every frame (any visual model)."""
+    frames: list[dict[str, np.ndarray]] = []
+    for q in qs:
+        window.frame = {}
+        viz.display(q)
+        frames.append(window.frame)
+    window.frame = None
+    return {node: np.array([f[node] for f in frames]) for node in frames[0]}
 
 
 def _add_surface(scene: _Scene, node: str, traj: dict[str, np.ndarray]) -> None:

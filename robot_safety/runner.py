@@ -9,6 +9,7 @@ import os
 import platform
 import re
 import shutil
+import signal
 import subprocess
 import time
 from collections.abc import Callable
@@ -197,8 +198,17 @@ _WORKER_QUEUE: Any = None  # in a compare's worker process: where its progress l
 
 
 def _init_worker(queue: Any) -> None:
+    """A worker's start: where its progress goes, and the default signal handling.
+
+    A forked worker inherits the command's handlers (SIGTERM raising KeyboardInterrupt, which
+    the pool would catch as a task's error and go on); it gets the defaults back: SIGTERM ends
+    it, and Ctrl-C, sent to the whole process group, is left to the parent, which ends the
+    workers.
+    """
     global _WORKER_QUEUE
     _WORKER_QUEUE = queue
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _queue_progress(line: str) -> None:
@@ -283,7 +293,11 @@ def _warm() -> None:
 
 
 class _Workers:
-    """The worker processes of a parallel compare (spawned: no state shared with this one).
+    """The worker processes of a parallel compare.
+
+    Forked where the platform can (Linux: a worker starts with this process's modules loaded,
+    ~1 s sooner than a spawned one, which imports them again), spawned elsewhere. A run
+    depends on its config and seed alone, so either gives the serial run's results.
 
     Started on entering (each imports the package at once); stopped on leaving, and on an
     error or an interrupt what has not started is cancelled and the workers are ended and
@@ -303,7 +317,8 @@ class _Workers:
             import concurrent.futures as cf
             import multiprocessing
 
-            ctx = multiprocessing.get_context("spawn")
+            ctx = multiprocessing.get_context(
+                "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
             self._lines = ctx.Queue() if self.progress else None
             self._pool = cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx,
                                                 initializer=_init_worker,

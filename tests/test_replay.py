@@ -394,3 +394,25 @@ def test_an_archive_that_expands_too_far_is_refused_before_loading(tmp_path, mon
     monkeypatch.setattr(replay, "MAX_TRAJECTORY_BYTES", 1_000_000)
     with pytest.raises(InputError, match="expands to"):
         replay.load_replay_trajectory(path)
+
+
+def test_the_placements_are_those_the_visualizer_sends(trajectory):
+    """The replay's frames, computed from Pinocchio's placements, equal what meshcat's
+    visualizer sends for each frame (``display``), bit for bit, for every mesh of the Panda."""
+    import meshcat
+    from pinocchio.visualize import MeshcatVisualizer
+
+    from robot_safety.replay import _placements, _placements_by_display, _RecordingWindow, _Scene
+
+    arm = load_panda_arm()
+    window = _RecordingWindow(_Scene())
+    viz = MeshcatVisualizer(arm.model, None, arm.visual_model, copy_models=False)
+    viz.initViewer(viewer=meshcat.Visualizer(window=window))
+    viz.loadViewerModel(rootNodeName="test/arm")
+    qs = trajectory["q"][::97]
+    fast, slow = _placements(viz, window, qs), _placements_by_display(viz, window, qs)
+    assert list(fast) == list(slow) and len(fast) == len(arm.visual_model.geometryObjects)
+    for node in slow:
+        assert fast[node].shape == (len(qs), 4, 4)
+        np.testing.assert_array_equal(fast[node], slow[node])
+    assert not np.allclose(slow[list(slow)[-1]][0], slow[list(slow)[-1]][-1])  # the arm moved

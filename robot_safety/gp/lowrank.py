@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 #: Whitened eigenvalues at or below this are dropped (the noise variance is 1 in these units).
-LOWRANK_TAU: float = 1e-4
+LOWRANK_TAU: float = 1e-3
 
 
 class ProjectedPosterior:

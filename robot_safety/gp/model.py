@@ -218,7 +218,8 @@ class ADPGaussianProcess:
             FA = np.hstack([self.lowrank.factor, self._alpha[:, None]])
             self._fast = (np.ascontiguousarray(H), W, FA, G, inv_l2,
                           (float(inv_l2[0]), float(inv_l2[1]), float(G[0, 0]), float(G[1, 1]),
-                           self.lowrank.rank, np.empty(4), np.empty((2, self.n_points))))
+                           self.lowrank.rank, np.array([1.0, 0.0, 0.0, 0.0]),
+                           np.empty((2, self.n_points)), np.empty(self.n_points)))
         return self._fast
 
     def predict(self, s: np.ndarray | tuple[float, float], exact: bool = False,
@@ -256,10 +257,9 @@ class ADPGaussianProcess:
         if self.n_points == 0:
             p = self.predict((s0, s1))
             return (0.0, 0.0, float(p.chol[0, 0]), float(p.chol[0, 1]), float(p.chol[1, 1]))
-        H, W, FA, _, _, (il0, il1, g00, g11, r, phi, Ks) = self._prepare_fast()
+        H, W, FA, _, _, (il0, il1, g00, g11, r, phi, Ks, zbuf) = self._prepare_fast()
         phi[1], phi[2], phi[3] = s0, s1, -0.5 * (s0 * s0 * il0 + s1 * s1 * il1)
-        phi[0] = 1.0
-        z = np.dot(H, phi)
+        z = np.dot(H, phi, out=zbuf)
         np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
         np.exp(z, out=z)
         np.multiply(W, z, out=Ks)  # (2, N): k_*Y

@@ -257,38 +257,39 @@ class VaryingCoefficientGP:
         return self._lowrank
 
     def _query_constants(self) -> tuple[Any, ...]:
-        """Per-data constants of :meth:`query` (built on first use after a data change).
+        """Per-data constants and buffers of :meth:`query_values` (built after a data change).
 
-        The covariance rows a query needs, ``c_0, c_1, c_2`` (the stiffness slice at
-        ``x_s = max(x, 0)`` and its ``x``-derivatives) and ``k`` (the full state ``(x, xdot)``),
-        are each a correlation times a polynomial. The exponents are affine in ``phi = [1, x_s,
-        x, xdot, -x_s^2 / 2 l_x^2, -x^2 / 2 l_x^2 - xdot^2 / 2 l_v^2]``, the polynomials in
-        ``psi = [1, t, t^2, x, xdot]`` with ``t = x_s / l_x^2``: with ``w_i = a_1^2 x_i`` and
-        ``g_i = x_i / l_x^2 - t``, ``c_0 = w rho_0``, ``c_1 = w g rho_0``, ``c_2 = w (g^2 -
-        1 / l_x^2) rho_0`` and ``k = (a_1^2 x x_i + a_2^2 xdot xdot_i) rho``. Both are one
-        (2, 11) x (11, 4N) product.
+        The covariance rows a query needs, ``c_0, c_1, c_2`` (the stiffness slice at ``x_s =
+        max(x, 0)`` and its ``x``-derivatives) and ``k`` (the full state ``(x, xdot)``), are each
+        a correlation times a polynomial. The two correlations' exponents are ``phi Me`` with
+        ``Me = [-|s_i / l|^2 / 2, x_i / l_x^2, xdot_i / l_v^2, 1]`` and ``phi``'s rows ``[1, x_s,
+        0, -x_s^2 / 2 l_x^2]`` and ``[1, x, xdot, -|s / l|^2 / 2]``. With ``w_i = a_1^2 x_i``,
+        ``X_l = x_i / l_x^2`` and ``t = x_s / l_x^2`` the polynomials are ``T Wm`` with ``Wm =
+        [w, w X_l, w X_l^2, a_1^2 x_i, a_2^2 xdot_i]`` and ``T``'s rows ``[1, 0, 0, 0, 0]``,
+        ``[-t, 1, 0, 0, 0]``, ``[t^2 - 1 / l_x^2, -2 t, 1, 0, 0]``, ``[0, 0, 0, x, xdot]``: so
+        ``c_0 = w rho_0``, ``c_1 = w (X_l - t) rho_0``, ``c_2 = w ((X_l - t)^2 - 1 / l_x^2)
+        rho_0`` and ``k = (a_1^2 x x_i + a_2^2 xdot xdot_i) rho``. ``FA`` is the projected
+        posterior's factor with the weights ``alpha`` as one more column.
         """
         if self._query_cache is None:
             n = self.n_points
             a1, a2 = self.amplitudes
             lx, lv = (float(v) for v in self.length_scales)
             X, V = self.S[:, 0], self.S[:, 1]
-            base = -0.5 * (X / lx) ** 2 - 0.5 * (V / lv) ** 2
-            Xl, Vl = X / lx**2, V / lv**2
-            z0, one = np.zeros(n), np.ones(n)
+            Xl = X / lx**2
+            Me = np.ascontiguousarray(np.vstack([-0.5 * (X / lx) ** 2 - 0.5 * (V / lv) ** 2,
+                                                 Xl, V / lv**2, np.ones(n)]))
             w = a1 * a1 * X
-            slice_exp = [base, Xl, z0, z0, one, z0]
-            full_exp = [base, z0, Xl, Vl, z0, one]
-            rows = [slice_exp + [w, z0, z0, z0, z0],
-                    slice_exp + [w * Xl, -w, z0, z0, z0],
-                    slice_exp + [w * (Xl * Xl - 1.0 / lx**2), -2.0 * w * Xl, w, z0, z0],
-                    full_exp + [z0, z0, z0, w, a2 * a2 * V]]
-            M = np.hstack([np.vstack(r) for r in rows])  # (11, 4N)
+            Wm = np.ascontiguousarray(np.vstack([w, w * Xl, w * Xl * Xl, w, a2 * a2 * V]))
             FA = np.hstack([self.lowrank.factor, self._alpha[:, None]])  # projections | mean
-            phi = np.zeros((2, 11))
-            phi[0, 0] = phi[1, 6] = 1.0
-            self._query_cache = (M, np.empty((2, 4 * n)), FA, n,
-                                 1.0 / lx**2, 1.0 / lv**2, a1 * a1, a2 * a2, phi, phi.reshape(-1))
+            phi = np.zeros((2, 4))
+            phi[:, 0] = 1.0
+            T = np.zeros((4, 5))
+            T[0, 0] = T[1, 1] = T[2, 2] = 1.0
+            E, Pb = np.empty((2, n)), np.empty((4, n))
+            self._query_cache = (Me, Wm, FA, 1.0 / lx**2, 1.0 / lv**2, a1 * a1, a2 * a2,
+                                 phi, phi.reshape(-1), T, T.reshape(-1), E, E[0], E[1], Pb,
+                                 Pb[:3], Pb[3])
         return self._query_cache
 
     def query(self, x: float, xdot: float, exact: bool = False,
@@ -307,34 +308,36 @@ class VaryingCoefficientGP:
 
     def query_values(self, x: float, xdot: float, exact: bool = False,
                      ) -> tuple[float, float, float, float, float, float, float, float]:
-        """:meth:`query` in plain floats (the filter's hot path): one (2, 11) x (11, 4N) product.
+        """:meth:`query` in plain floats (the filter's hot path).
 
         Returns ``(m, m', m'', v, v', v'')`` of the stiffness slice at ``max(x, 0)`` and the
-        residual's mean and standard deviation at ``(x, xdot)``.
+        residual's mean and standard deviation at ``(x, xdot)``. Two exponents per point (the
+        slice's and the full state's: one (2, 4) x (4, N) product), the four rows' polynomials
+        (one (4, 5) x (5, N) product), their products, and one (4, N) x (N, r + 1) product with
+        the factor for the projections and the exact means; see :meth:`_query_constants`.
         """
         if self.n_points == 0:
             a1, a2 = self.amplitudes
             return (0.0, 0.0, 0.0, a1 * a1, 0.0, 0.0, 0.0,
                     math.sqrt((a1 * x) ** 2 + (a2 * xdot) ** 2))
-        M, out, FA, n, il2, iv2, a1s, a2s, phi, a = self._query_constants()
+        (Me, Wm, FA, il2, iv2, a1s, a2s, phi, a, T, b, E, E0, E1, Pb, P3, Pk,
+         ) = self._query_constants()
         xs = x if x > 0.0 else 0.0
         t = xs * il2
-        # phi's rows: [1, x_s, x, xdot, -x_s^2 / 2 l_x^2, -|s / l|^2 / 2, 0...] for the
-        # exponents, [0..., 1, t, t^2, x, xdot] for the polynomials (constants set once)
-        a[1], a[2], a[3] = xs, x, xdot
-        a[4], a[5] = -0.5 * xs * xs * il2, -0.5 * (x * x * il2 + xdot * xdot * iv2)
-        a[18], a[19], a[20], a[21] = t, t * t, x, xdot
-        np.dot(phi, M, out=out)
-        z = out[0]
-        np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
-        np.exp(z, out=z)
-        np.multiply(z, out[1], out=z)
-        C = z.reshape(4, n)  # rows c_0, c_1, c_2, k
+        a[1], a[3] = xs, -0.5 * xs * xs * il2  # phi: the slice's exponent row ...
+        a[5], a[6], a[7] = x, xdot, -0.5 * (x * x * il2 + xdot * xdot * iv2)  # ... the state's
+        b[5], b[10], b[11], b[18], b[19] = -t, t * t - il2, -2.0 * t, x, xdot  # T: polynomials
+        np.dot(phi, Me, out=E)
+        np.maximum(E, -0.5 * _D2_CUTOFF, out=E)  # far points: 1e-30, not subnormal
+        np.exp(E, out=E)
+        np.dot(T, Wm, out=Pb)
+        np.multiply(P3, E0, out=P3)
+        np.multiply(Pk, E1, out=Pk)  # Pb: the rows c_0, c_1, c_2 and k
         if exact:
-            m = (C @ self._alpha).tolist()  # exact means: c_0, c_1, c_2, k . alpha
-            g = (C @ (self._Kinv @ C.T)).ravel().tolist()
+            m = (Pb @ self._alpha).tolist()  # exact means: c_0, c_1, c_2, k . alpha
+            g = (Pb @ (self._Kinv @ Pb.T)).ravel().tolist()
         else:
-            PA = C @ FA  # (4, r + 1): the projections, and the exact means in the last column
+            PA = Pb @ FA  # (4, r + 1): the projections, and the exact means in the last column
             m = PA[:, -1].tolist()
             P = PA[:, :-1]
             g = (P @ P.T).ravel().tolist()

@@ -437,7 +437,9 @@ class ArmPlant(AxisPlant):
         if faults.injects and faults.joint_dropout():  # the encoders drop out: hold
             faults.reject()
             q_m, v_m, z_m = self._q_m, self._v_m, self._z_m
-        self._f_meas = faults.guard_force(faults.corrupt_force(self._f_c + float(noise[2 * nv])))
+        f_meas = self._f_c + float(noise[2 * nv])
+        self._f_meas = faults.guard_force(faults.corrupt_force(f_meas) if faults.injects
+                                          else f_meas)
         model, data, fid = self._model_hat, self._data_hat, self._fid
         pin.forwardKinematics(model, data, q_m, v_m, self._zeros_nv)  # a = drift (qdd = 0)
         pin.computeJointJacobians(model, data)
@@ -450,7 +452,7 @@ class ArmPlant(AxisPlant):
         self._q_m, self._v_m, self._z_m = q_m, v_m, z_m
         n = self._normal_in_world
         self._meas = AxisState(self._n_dot_p_surface - float(n @ self._p_hat),
-                               -float(n @ self._twist_hat[:3]), self._f_meas)
+                               -float(self._n6 @ self._twist_hat), self._f_meas)
 
     def _task_solve(self, jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """``(J J^T + lambda^2 I)^-1 rhs`` by Cholesky (LAPACK ``dposv``) in a kept buffer."""

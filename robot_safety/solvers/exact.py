@@ -42,10 +42,10 @@ def solve_exact(p: ScalarSafetyProblem) -> Solution:
     """Solve ``p`` in closed form (feasibility checked; fallback when infeasible)."""
     t0 = time.perf_counter()
     u_clip = min(max(p.u_nom, p.u_min), p.u_max)
-    tol = FEAS_TOL * p.scale()
     g = p.constraint(u_clip)
-    if g >= -tol:
+    if g >= 0.0 or g >= -FEAS_TOL * p.scale():  # the tolerance only when it matters
         return Solution(u_clip, True, g, "optimal", "exact", time.perf_counter() - t0)
+    tol = FEAS_TOL * p.scale()
     best: float | None = None
     for r in [*_roots(p), p.u_min, p.u_max]:
         if not (p.u_min <= r <= p.u_max) or not math.isfinite(r):

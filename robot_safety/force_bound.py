@@ -99,6 +99,13 @@ class ForceLowerBound:
         b = self.beta
         return float(self.theta[0]) - m0 + b * sd, -m1 + b * dsd, -m2 + b * ddsd
 
+    def static_value_at(self, x: np.ndarray) -> np.ndarray:
+        """``l(x)`` at many penetrations ``x`` (M,) at once: :meth:`static`'s ``value``."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        m0, v0 = self.gp.slice_mean_var(np.maximum(x, 0.0))
+        kappa = float(self.theta[0]) - m0 + self.beta * np.sqrt(v0 + self.floor2)
+        return -x * kappa
+
     def static(self, x: float, sl: StiffnessSlice | None = None) -> StaticBound:
         """``l``, ``l'``, ``l''`` at penetration ``x``; linear for ``x <= 0`` (``C^1`` at 0)."""
         return StaticBound(*static_values(x, *self.kappa_terms(x, sl)))

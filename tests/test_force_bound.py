@@ -300,3 +300,48 @@ def test_alpha1_follows_the_stiffness_the_damping_bound_allows(rng):
                                       contact={"model": {"k": 300.0, "b": 20.0}},
                                       adaptation={"theta_min": [100.0, 5.0]}), mass=1.0)
     assert soft.choose_alpha1() == fb.alpha1
+
+
+def _greedy_by_full_downdates(gp, S, budget):
+    """The selection with the candidates' whole posterior covariance downdated per pick."""
+    P = gp.covariance(S, S)
+    if gp.n_points:
+        Kq = gp.covariance(gp.S, S)
+        P -= Kq.T @ np.linalg.solve(gp.covariance(gp.S, gp.S) + np.diag(gp._noise_var), Kq)
+    chosen, noise2 = [], gp.noise_std**2
+    for _ in range(min(budget, len(S))):
+        var = np.diag(P).copy()
+        var[chosen] = -1.0
+        j = int(np.argmax(var))
+        if var[j] <= 1e-6 * noise2:
+            break
+        chosen.append(j)
+        col = P[:, j].copy()
+        P -= np.outer(col, col) / (col[j] + noise2)
+    return chosen
+
+
+def test_greedy_selection_equals_the_full_covariance_downdates(rng):
+    """The pivoted-Cholesky selection (one covariance column per pick) picks what downdating
+    the candidates' whole posterior covariance picks, with data and without."""
+    gp, _, _ = fitted_gp(rng)
+    empty = VaryingCoefficientGP(LS, gp.amplitudes, gp.noise_std)
+    for model in (gp, empty):
+        for _ in range(5):
+            C = np.column_stack([rng.uniform(0.0, 0.03, 300), rng.normal(0.0, 0.03, 300)])
+            assert model.greedy_select(C, 40) == _greedy_by_full_downdates(model, C, 40)
+
+
+def test_the_batch_static_bound_is_the_pointwise_one(rng):
+    gp, _, _ = fitted_gp(rng)
+    bound = ForceLowerBound(np.array([1080.0, 20.0]), gp, beta=2.0, stiffness_floor=5.0)
+    x = np.concatenate([rng.uniform(-0.003, 0.03, 200), [0.0]])
+    m0, v0 = gp.slice_mean_var(np.maximum(x, 0.0))
+    for xi, m, v in zip(x, m0, v0, strict=True):
+        sl = gp.stiffness_slice(max(float(xi), 0.0))
+        assert m == pytest.approx(sl.mean[0], rel=1e-10, abs=1e-9)
+        assert v == pytest.approx(sl.var[0], rel=1e-6, abs=1e-9 * gp.amplitudes[0] ** 2)
+    # the variance is a difference of O(a_1^2) terms in K^-1 (condition ~1e10 here): two
+    # summation orders of the same forms agree to ~1e-7 relative in the bound
+    pointwise = np.array([bound.static(float(xi)).value for xi in x])
+    np.testing.assert_allclose(bound.static_value_at(x), pointwise, rtol=1e-6, atol=1e-9)

@@ -113,3 +113,27 @@ def test_repeated_points_with_tiny_noise_do_not_break_the_factor(rng):
     gp.set_data(S, U, np.concatenate([Z, Z]))
     pred = gp.predict(S[0])
     assert np.isfinite(pred.mu(U[0])) and np.isfinite(pred.sigma(U[0]))
+
+
+def test_greedy_append_picks_as_rank_then_append(rng):
+    """The downdated selection picks what ranking every candidate by its posterior std, then
+    appending the pick, picks; the GP ends with the same data and factor."""
+    S, U, Z = data(rng, 30)
+    for n0 in (0, 30):
+        gp = ADPGaussianProcess(np.array([0.004, 0.05]), (0.5, 0.01), 0.05)
+        ref = ADPGaussianProcess(np.array([0.004, 0.05]), (0.5, 0.01), 0.05)
+        if n0:
+            gp.set_data(S, U, Z)
+            ref.set_data(S, U, Z)
+        Sc = np.column_stack([rng.uniform(0.0, 0.015, 400), rng.normal(0.0, 0.05, 400)])
+        Uc, Zc = rng.uniform(0.0, 14.0, 400), rng.normal(0.0, 0.1, 400)
+        expect: list[int] = []
+        for _ in range(40):
+            _, sd = ref.predict_batch(Sc, Uc)
+            sd[expect] = -1.0
+            j = int(np.argmax(sd))
+            expect.append(j)
+            ref.append(Sc[j], float(Uc[j]), float(Zc[j]))
+        assert gp.greedy_append(Sc, Uc, Zc, 40) == expect
+        np.testing.assert_allclose(gp._L, ref._L, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(gp.Z, ref.Z)

@@ -273,7 +273,7 @@ class ForceBoundFilter(SafetyFilter):
     def _static_bound_at(self, x: np.ndarray, bound: ForceLowerBound | None = None) -> np.ndarray:
         """``l(x)`` of ``bound`` (default: the current one) at penetrations ``x``."""
         bound = self.bound if bound is None else bound
-        return np.array([bound.static(float(xi)).value for xi in x])
+        return bound.static_value_at(x)
 
     def end_episode(self, records: list[StepRecord], dt: float, rng: np.random.Generator,
                     ) -> dict[str, object]:

@@ -220,6 +220,21 @@ class VaryingCoefficientGP:
         var = prior - np.einsum("im,im->m", Kq, self._Kinv @ Kq)
         return mean, np.sqrt(np.maximum(var, 0.0))
 
+    def slice_mean_var(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and variance of ``g_1`` at ``(x_j, 0)`` for many ``x`` (M,), exactly.
+
+        :meth:`stiffness_slice`'s ``mean[0]`` and ``var[0]``, for all of ``x`` at once.
+        """
+        x = np.asarray(x, dtype=float).reshape(-1)
+        a1 = self.amplitudes[0]
+        if self.n_points == 0:
+            return np.zeros(len(x)), np.full(len(x), a1 * a1)
+        lx, lv = self.length_scales
+        dx = x[:, None] - self.S[None, :, 0]
+        C = (a1 * a1 * self.S[:, 0]) * se_correlation((dx / lx) ** 2 + (self.S[:, 1] / lv) ** 2)
+        var = a1 * a1 - np.einsum("mi,mi->m", C @ self._Kinv, C)
+        return C @ self._alpha, np.maximum(var, 0.0)
+
     def stiffness_slice(self, x: float) -> StiffnessSlice:
         """Posterior of ``g_1`` at ``(x, 0)`` with its first two ``x``-derivatives.
 
@@ -403,11 +418,17 @@ class VaryingCoefficientGP:
         S = np.asarray(S, dtype=float).reshape(-1, 2)
         if budget <= 0 or len(S) == 0:
             return []
-        P = self.covariance(S, S)
+        # the candidates' posterior covariance P is never formed: its diagonal and, per pick,
+        # one column (prior column, minus the data's, minus the earlier picks' downdates
+        # l l^T: a pivoted Cholesky), O(N M) a pick instead of O(M^2)
+        a1, a2 = self.amplitudes
+        var = (a1 * S[:, 0]) ** 2 + (a2 * S[:, 1]) ** 2
+        Kq = W = None
         if self.n_points:
             Kq = self.covariance(self.S, S)
-            P -= Kq.T @ (self._Kinv @ Kq)
-        var = np.diag(P).copy()
+            W = self._Kinv @ Kq
+            var = var - np.einsum("im,im->m", Kq, W)
+        downdates: list[np.ndarray] = []
         chosen: list[int] = []
         noise2 = self.noise_std**2
         for _ in range(min(budget, len(S))):
@@ -417,7 +438,13 @@ class VaryingCoefficientGP:
             if var_masked[j] <= 1e-6 * noise2:
                 break
             chosen.append(j)
-            col = P[:, j].copy()
-            P -= np.outer(col, col) / (col[j] + noise2)
-            var = np.diag(P).copy()
+            col = self.covariance(S, S[j:j + 1])[:, 0]
+            if Kq is not None and W is not None:
+                col -= Kq.T @ W[:, j]
+            if downdates:
+                Lk = np.array(downdates)
+                col -= Lk.T @ Lk[:, j]
+            lk = col / math.sqrt(max(col[j], 0.0) + noise2)
+            var = var - lk * lk
+            downdates.append(lk)
         return chosen

@@ -138,19 +138,23 @@ def _nonfinite(u_nom: float, u: float) -> str | None:
     return None
 
 
+#: The per-step signals of an episode's trajectory, in the order the loop records them.
+_COLUMNS: tuple[str, ...] = (
+    "t", "f_true", "f_meas", "f_des", "u_nom", "u_safe", "margin", "feasible", "h", "x_true",
+    "xdot_true", "x_meas", "xdot_meas", "theta_hat", "gp_mu", "gp_sigma", "f_bound",
+    "filter_time_us", "step_time_us")
+
+
 def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: SafetyFilter,
                  nominal: NominalForceController, profile: ForceProfile,
                  rng: np.random.Generator, learning: bool,
                  progress: ProgressFn | None) -> tuple[EpisodeResult, list[StepRecord]]:
     n_steps = cfg.sim.n_steps
-    dt = cfg.sim.dt
+    dt, f_limit = cfg.sim.dt, cfg.f_limit
     plant.reset(rng)
     nominal.reset()
     filt.reset_episode()
-    cols: dict[str, list[Any]] = {k: [] for k in (
-        "t", "f_true", "f_meas", "f_des", "u_nom", "u_safe", "margin", "feasible", "h",
-        "x_true", "xdot_true", "x_meas", "xdot_meas", "theta_hat", "gp_mu", "gp_sigma",
-        "f_bound", "filter_time_us", "step_time_us")}
+    rows: list[tuple[Any, ...]] = []  # one tuple a step, in the order of _COLUMNS
     extras: dict[str, list[Any]] = {}
     records: list[StepRecord] = []
     stop = "horizon"
@@ -185,17 +189,9 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
         nominal.update(meas, f_des, overridden=abs(u - u_nom) > 1e-9)
         records.append(StepRecord(np.array([meas.x, meas.xdot]), meas.f, u,
                                   np.array([true.x, true.xdot]), true.f))
-        row: tuple[tuple[str, Any], ...] = (
-                         ("t", t), ("f_true", true.f), ("f_meas", meas.f), ("f_des", f_des),
-                         ("u_nom", u_nom), ("u_safe", u), ("margin", true.f - cfg.f_limit),
-                         ("feasible", out.feasible), ("h", out.h), ("x_true", true.x),
-                         ("xdot_true", true.xdot), ("x_meas", meas.x), ("xdot_meas", meas.xdot),
-                         ("theta_hat", theta), ("gp_mu", out.gp_mu), ("gp_sigma", out.gp_sigma),
-                         ("f_bound", out.f_bound),
-                         ("filter_time_us", 1e6 * t_filter))
-        for key, val in row:
-            cols[key].append(val)
-        cols["step_time_us"].append(1e6 * (time.perf_counter() - t_step))
+        rows.append((t, true.f, meas.f, f_des, u_nom, u, true.f - f_limit, out.feasible, out.h,
+                     true.x, true.xdot, meas.x, meas.xdot, theta, out.gp_mu, out.gp_sigma,
+                     out.f_bound, 1e6 * t_filter, 1e6 * (time.perf_counter() - t_step)))
         if bad is not None:
             stop = f"{DIVERGED} at step {k} (t={t:.3f}s): {bad}"
             break
@@ -208,7 +204,8 @@ def _run_episode(index: int, cfg: ScenarioConfig, plant: AxisPlant, filt: Safety
         if progress is not None and (k + 1) % report_every == 0:
             progress(_step_progress(filt.name, index, k + 1, n_steps,
                                     time.perf_counter() - t_episode))
-    traj = {k: np.asarray(v) for k, v in cols.items()}
+    columns = list(zip(*rows, strict=True)) if rows else [()] * len(_COLUMNS)
+    traj = {k: np.asarray(v) for k, v in zip(_COLUMNS, columns, strict=True)}
     traj["feasible"] = traj["feasible"].astype(bool)
     traj.update({k: np.asarray(v) for k, v in extras.items()})
     return EpisodeResult(index, len(records), stop, traj, counters=plant.counters()), records

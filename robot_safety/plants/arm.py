@@ -360,8 +360,8 @@ class ArmPlant(AxisPlant):
         failed = super().measurement_fault()
         if failed is not None:
             return failed
-        if (np.abs(self._z_m - self._z_mid) <= self._z_slack).all():
-            return None  # the usual case, in one pass
+        if np.count_nonzero(np.abs(self._z_m - self._z_mid) <= self._z_slack) == self._z_mid.size:
+            return None  # the usual case, in one pass (NaN fails the comparison)
         q_m, v_m = self._q_m, self._v_m
         if not (np.all(np.isfinite(q_m)) and np.all(np.isfinite(v_m))):
             return "measured joint positions or velocities are non-finite"

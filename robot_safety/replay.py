@@ -392,7 +392,16 @@ def _content_key(obj: Any) -> str:
         data = getattr(value, "data", value)
         return hashlib.sha1(bytes(data)).hexdigest()
 
-    text = json.dumps(obj, sort_keys=True, default=raw)
+    def digest(value: Any) -> Any:  # a mesh file's text by its hash: the uuids are outside it
+        if isinstance(value, dict):
+            return {k: digest(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [digest(v) for v in value]
+        if isinstance(value, str) and len(value) > _COMPRESS_BYTES:
+            return "sha1:" + hashlib.sha1(value.encode("utf-8")).hexdigest()
+        return value
+
+    text = json.dumps(digest(obj), sort_keys=True, default=raw)
     order: dict[str, str] = {}
     text = _UUID.sub(lambda m: order.setdefault(m.group(0), f"#{len(order)}"), text)
     return hashlib.sha1(text.encode("utf-8")).hexdigest()

@@ -289,7 +289,10 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
 
 
 def _warm() -> None:
-    """A worker's first job: be imported (this module, hence the plant, filters and plots)."""
+    """A worker's first job: be started before the filters are handed out.
+
+    A spawned worker imports this module with it (hence the plant, filters and plots).
+    """
 
 
 class _Workers:
@@ -299,7 +302,7 @@ class _Workers:
     ~1 s sooner than a spawned one, which imports them again), spawned elsewhere. A run
     depends on its config and seed alone, so either gives the serial run's results.
 
-    Started on entering (each imports the package at once); stopped on leaving, and on an
+    Started on entering; stopped on leaving, and on an
     error or an interrupt what has not started is cancelled and the workers are ended and
     reaped before this process goes on (none is left behind). With
     fewer than two jobs nothing is started (``active`` is false). The workers' progress lines

@@ -27,6 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 #: Whitened eigenvalues at or below this are dropped (the noise variance is 1 in these units).
+#: At 300 points of the benchmark's data it keeps 43 directions of the force GP and 64 of the
+#: acceleration GP (49 and 78 at 1e-4), the acceleration GP's sigma at most 1.3e-5 wider.
 LOWRANK_TAU: float = 1e-3
 
 

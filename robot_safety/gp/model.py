@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 
+from robot_safety.gp.greedy import greedy_max_variance
 from robot_safety.gp.kernels import _D2_CUTOFF, ADPKernel, SquaredExponential
 from robot_safety.gp.lowrank import ProjectedPosterior
 
@@ -297,39 +298,24 @@ class ADPGaussianProcess:
                       ) -> list[int]:
         """Add up to ``budget`` of the candidates ``(S, U, Z)``, each of largest posterior std.
 
-        Greedy maximum-variance design: each pick is ranked by the posterior given the data and
-        the earlier picks (the variance does not depend on targets). The candidates' variances
-        are downdated per pick by one covariance column (a pivoted Cholesky, ``O(N M)`` a pick);
-        the picks are then appended in order (one Cholesky row each). Returns the chosen
-        indices.
+        Greedy maximum-variance design (:mod:`robot_safety.gp.greedy`): each pick is ranked by
+        the posterior given the data and the earlier picks; the picks are then appended in
+        order (one Cholesky row each). Returns the chosen indices.
         """
         S = np.asarray(S, dtype=float).reshape(-1, 2)
         U = np.asarray(U, dtype=float).reshape(-1)
         var = self.kernel.k1.diag_value() + U * U * self.kernel.k2.diag_value()
-        V = None
+        V: np.ndarray | None = None
         if self.n_points:
             V = solve_triangular(self._L, self.kernel.gram(self.S, self.U, S, U), lower=True,
                                  check_finite=False)
             var = var - np.sum(V * V, axis=0)
-        noise2 = self.noise_std**2
-        downdates: list[np.ndarray] = []
-        chosen: list[int] = []
-        for _ in range(min(budget, len(Z))):
-            sd = np.sqrt(np.maximum(var, 0.0))
-            sd[chosen] = -1.0
-            j = int(np.argmax(sd))
-            if sd[j] <= 0.0:
-                break
-            chosen.append(j)
+
+        def column(j: int) -> np.ndarray:
             col = self.kernel.gram(S, U, S[j:j + 1], U[j:j + 1])[:, 0]
-            if V is not None:
-                col -= V.T @ V[:, j]
-            if downdates:
-                Lk = np.array(downdates)
-                col -= Lk.T @ Lk[:, j]
-            lk = col / math.sqrt(max(col[j], 0.0) + noise2)
-            var = var - lk * lk
-            downdates.append(lk)
+            return col if V is None else col - V.T @ V[:, j]
+
+        chosen = greedy_max_variance(var, column, self.noise_std**2, min(budget, len(Z)))
         for j in chosen:
             self.append(S[j], float(U[j]), float(Z[j]))
         return chosen

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 
+from robot_safety.gp.greedy import greedy_max_variance
 from robot_safety.gp.kernels import _D2_CUTOFF, se_correlation
 from robot_safety.gp.lowrank import ProjectedPosterior
 from robot_safety.gp.model import gaussian_log_likelihood, robust_cholesky
@@ -412,39 +413,24 @@ class VaryingCoefficientGP:
     def greedy_select(self, S: np.ndarray, budget: int) -> list[int]:
         """Indices of up to ``budget`` rows of ``S`` (M, 2), each of largest posterior variance.
 
-        Greedy maximum-variance design: after each pick the candidates' posterior covariance is
-        downdated by that observation (a rank-one update), so each pick sees the earlier ones.
+        Greedy maximum-variance design (:mod:`robot_safety.gp.greedy`): each pick sees the data
+        and the earlier picks.
         """
         S = np.asarray(S, dtype=float).reshape(-1, 2)
         if budget <= 0 or len(S) == 0:
             return []
-        # the candidates' posterior covariance P is never formed: its diagonal and, per pick,
-        # one column (prior column, minus the data's, minus the earlier picks' downdates
-        # l l^T: a pivoted Cholesky), O(N M) a pick instead of O(M^2)
         a1, a2 = self.amplitudes
         var = (a1 * S[:, 0]) ** 2 + (a2 * S[:, 1]) ** 2
-        Kq = W = None
+        Kq: np.ndarray | None = None
+        W = np.zeros((0, 0))
         if self.n_points:
             Kq = self.covariance(self.S, S)
             W = self._Kinv @ Kq
             var = var - np.einsum("im,im->m", Kq, W)
-        downdates: list[np.ndarray] = []
-        chosen: list[int] = []
-        noise2 = self.noise_std**2
-        for _ in range(min(budget, len(S))):
-            var_masked = var.copy()
-            var_masked[chosen] = -1.0
-            j = int(np.argmax(var_masked))
-            if var_masked[j] <= 1e-6 * noise2:
-                break
-            chosen.append(j)
+
+        def column(j: int) -> np.ndarray:
             col = self.covariance(S, S[j:j + 1])[:, 0]
-            if Kq is not None and W is not None:
-                col -= Kq.T @ W[:, j]
-            if downdates:
-                Lk = np.array(downdates)
-                col -= Lk.T @ Lk[:, j]
-            lk = col / math.sqrt(max(col[j], 0.0) + noise2)
-            var = var - lk * lk
-            downdates.append(lk)
-        return chosen
+            return col if Kq is None else col - Kq.T @ W[:, j]
+
+        noise2 = self.noise_std**2
+        return greedy_max_variance(var, column, noise2, budget, 1e-6 * noise2)

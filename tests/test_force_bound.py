@@ -345,3 +345,26 @@ def test_the_batch_static_bound_is_the_pointwise_one(rng):
     # summation orders of the same forms agree to ~1e-7 relative in the bound
     pointwise = np.array([bound.static(float(xi)).value for xi in x])
     np.testing.assert_allclose(bound.static_value_at(x), pointwise, rtol=1e-6, atol=1e-9)
+
+
+def test_the_step_is_the_inspectable_problem_solved(rng):
+    """``filter()`` (plain floats, the projected queries) applies what solving ``build()``'s
+    problem at the same stiffness slice gives, with learned data in both GPs and sensor noise
+    in the barrier."""
+    from robot_safety.bench import _force_bound_data
+    from robot_safety.solvers import solve_exact
+
+    filt = make_filter("gpracbf", fb_cfg(), mass=1.0, axis_noise_std=(1e-5, 1e-3))
+    filt.load_data(*_force_bound_data(120, rng))
+    for _ in range(200):
+        meas = AxisState(float(rng.uniform(-0.002, 0.014)), float(rng.normal(0.0, 0.03)),
+                         float(-rng.uniform(0.0, 15.0)))
+        u_nom = float(rng.uniform(0.0, 15.0))
+        out = filt.filter(meas, u_nom)
+        sl, mu, sd = filt.force_gp.query(meas.x, meas.xdot)
+        prob, terms = filt.build(meas, u_nom, sl)
+        ref = solve_exact(prob)
+        assert out.u == pytest.approx(ref.u, rel=1e-12, abs=1e-12)
+        assert out.feasible == ref.feasible
+        assert out.h == pytest.approx(terms.h0, rel=1e-12, abs=1e-12)
+        assert (out.gp_mu, out.gp_sigma) == (mu, sd)

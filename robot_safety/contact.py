@@ -15,8 +15,6 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
-
 from robot_safety.config import ContactTrueConfig
 from robot_safety.errors import ConfigError, ScenarioError, did_you_mean
 
@@ -79,7 +77,7 @@ class HuntCrossley(ContactModel):
         """Contact force [N]."""
         if x <= 0.0:
             return 0.0
-        xn = float(np.power(x, self.exponent))
+        xn = float(x) ** self.exponent  # libm's pow: np.power on a scalar costs 20x more
         return min(0.0, -self.stiffness * xn - self.damping * xdot * xn)
 
 

@@ -25,6 +25,11 @@ from robot_safety.solvers.problem import finalize
 
 log = logging.getLogger(__name__)
 
+#: A filter without a GP: mean coefficients, beta and variance factor (read-only).
+_NO_GP: tuple[np.ndarray, float, np.ndarray] = (np.zeros(2), 0.0, np.zeros((2, 2)))
+_NO_GP[0].flags.writeable = False
+_NO_GP[2].flags.writeable = False
+
 
 @dataclass(slots=True)
 class FilterOutput:
@@ -186,14 +191,23 @@ class BarrierFilter(SafetyFilter):
         Pure: nothing is stored (:meth:`filter` keeps the terms for :meth:`after_step`).
         """
         terms = self.barrier.terms(meas.x, meas.xdot, meas.f, self.theta_hat)
-        mean, beta, R = self.gp_terms(np.array([meas.x, meas.xdot]))
-        lam = self.lam(terms)
-        lF = terms.lF
-        a = (terms.lf + float(lF[0]) * float(lam[0]) + float(lF[1]) * float(lam[1])
-             + self.alpha * (terms.h - self.tightening()) + float(mean[0]))
-        b = terms.lg + float(mean[1])
-        prob = ScalarSafetyProblem(u_nom=u_nom, a=a, b=b, u_min=self.u_min, u_max=self.u_max,
-                                   beta=beta, R=R)
+        if self.has_gp:
+            mean, beta, R = self.gp_terms(np.array([meas.x, meas.xdot]))
+        else:
+            mean, beta, R = _NO_GP
+        lam0, lam1 = self.lam(terms).tolist()
+        lF0, lF1 = terms.lF.tolist()
+        m0, m1 = mean.tolist()
+        a = (terms.lf + lF0 * lam0 + lF1 * lam1 + self.alpha * (terms.h - self.tightening())
+             + m0)
+        b = terms.lg + m1
+        (r00, r01), (r10, r11) = R.tolist()
+        if r10 == 0.0:  # upper triangular, as a GP's factor: the per-step constructor
+            prob = ScalarSafetyProblem.cone(u_nom, a, b, self.u_min, self.u_max, beta, r00, r01,
+                                            r11)
+        else:
+            prob = ScalarSafetyProblem(u_nom=u_nom, a=a, b=b, u_min=self.u_min,
+                                       u_max=self.u_max, beta=beta, R=R)
         return prob, terms, mean
 
     def build(self, meas: AxisState, u_nom: float) -> ScalarSafetyProblem:
@@ -216,9 +230,11 @@ class BarrierFilter(SafetyFilter):
         except Exception as exc:  # a backend failure must not stop the robot: fall back
             log.warning("%s: solver failed (%s); applying the fallback input", self.name, exc)
             sol = finalize(prob, None, f"solver error: {type(exc).__name__}", "error", 0.0)
-        mu = float(mean[0] + mean[1] * sol.u)
-        R = prob.R
-        sigma = math.hypot(R[0, 0] + R[0, 1] * sol.u, R[1, 0] + R[1, 1] * sol.u)
+        u = sol.u
+        m0, m1 = mean.tolist()
+        r00, r01, r10, r11 = prob._r  # type: ignore[attr-defined]
+        mu = m0 + m1 * u
+        sigma = math.hypot(r00 + r01 * u, r10 + r11 * u)
         return FilterOutput(u=sol.u, feasible=sol.feasible, h=terms.h,
                             constraint=sol.constraint,
                             gp_mu=mu, gp_sigma=sigma, status=sol.status)

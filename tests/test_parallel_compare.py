@@ -42,3 +42,37 @@ def test_jobs_give_the_serial_results(tmp_path):
     # the workers' progress reached the caller's callback (a bound method: not picklable)
     assert any(line.startswith("gpracbf: episode 1") for line in lines)
     assert any("in 2 processes" in line for line in lines)
+
+
+def _worker_signals(queue) -> None:
+    import signal
+
+    from robot_safety.runner import _init_worker
+
+    _init_worker(None)
+    queue.put((signal.getsignal(signal.SIGTERM) == signal.SIG_DFL,
+               signal.getsignal(signal.SIGINT) == signal.SIG_IGN))
+
+
+def test_a_forked_worker_gets_the_default_signals_back():
+    """A compare's worker is forked from a command whose SIGTERM handler raises
+    KeyboardInterrupt (which a pool worker would catch as a task's error and survive): its
+    initializer puts SIGTERM back to the default (it ends the worker) and leaves Ctrl-C to the
+    parent."""
+    import multiprocessing
+    import signal
+
+    def raising(signum, frame):
+        raise KeyboardInterrupt
+
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    previous = signal.signal(signal.SIGTERM, raising)
+    try:
+        proc = ctx.Process(target=_worker_signals, args=(queue,))
+        proc.start()
+        assert queue.get(timeout=30) == (True, True)
+        proc.join(timeout=30)
+        assert proc.exitcode == 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)

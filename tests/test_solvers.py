@@ -112,14 +112,16 @@ def test_the_hot_path_constructor_builds_the_same_problem(rng):
     dataclass's constructor builds: every field, the derived forms and the exact solution."""
     for _ in range(200):
         r00, r01, r11 = rng.normal(size=3) * (rng.random() < 0.8)
+        r10 = float(rng.normal()) * (rng.random() < 0.3)  # upper triangular (a GP's) or not
         beta = float(abs(rng.normal())) * (rng.random() < 0.9)
         args = dict(u_nom=rng.normal() * 8, a=rng.normal() * 4, b=rng.normal() * 2,
                     u_min=-10.0, u_max=10.0, beta=beta)
-        fast = ScalarSafetyProblem.cone(*args.values(), r00, r01, r11)
-        ref = ScalarSafetyProblem(**args, R=np.array([[r00, r01], [0.0, r11]]))
+        fast = ScalarSafetyProblem.cone(*args.values(), r00, r01, r10, r11)
+        ref = ScalarSafetyProblem(**args, R=np.array([[r00, r01], [r10, r11]]))
         for f in dataclasses.fields(ScalarSafetyProblem):
             np.testing.assert_array_equal(getattr(fast, f.name), getattr(ref, f.name))
         assert fast.is_qp == ref.is_qp and fast.cone_form() == ref.cone_form()
         assert fast.scale() == ref.scale() and fast.constraint(1.3) == ref.constraint(1.3)
+        assert fast.sigma(1.3) == pytest.approx(float(np.linalg.norm(ref.R @ [1.0, 1.3])))
         got = solve_exact(fast)
         assert got == dataclasses.replace(solve_exact(ref), solve_time_s=got.solve_time_s)

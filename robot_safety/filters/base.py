@@ -201,13 +201,8 @@ class BarrierFilter(SafetyFilter):
         a = (terms.lf + lF0 * lam0 + lF1 * lam1 + self.alpha * (terms.h - self.tightening())
              + m0)
         b = terms.lg + m1
-        (r00, r01), (r10, r11) = R.tolist()
-        if r10 == 0.0:  # upper triangular, as a GP's factor: the per-step constructor
-            prob = ScalarSafetyProblem.cone(u_nom, a, b, self.u_min, self.u_max, beta, r00, r01,
-                                            r11)
-        else:
-            prob = ScalarSafetyProblem(u_nom=u_nom, a=a, b=b, u_min=self.u_min,
-                                       u_max=self.u_max, beta=beta, R=R)
+        prob = ScalarSafetyProblem.cone(u_nom, a, b, self.u_min, self.u_max, beta,
+                                        *R.ravel().tolist())
         return prob, terms, mean
 
     def build(self, meas: AxisState, u_nom: float) -> ScalarSafetyProblem:
@@ -230,14 +225,11 @@ class BarrierFilter(SafetyFilter):
         except Exception as exc:  # a backend failure must not stop the robot: fall back
             log.warning("%s: solver failed (%s); applying the fallback input", self.name, exc)
             sol = finalize(prob, None, f"solver error: {type(exc).__name__}", "error", 0.0)
-        u = sol.u
         m0, m1 = mean.tolist()
-        r00, r01, r10, r11 = prob._r  # type: ignore[attr-defined]
-        mu = m0 + m1 * u
-        sigma = math.hypot(r00 + r01 * u, r10 + r11 * u)
         return FilterOutput(u=sol.u, feasible=sol.feasible, h=terms.h,
                             constraint=sol.constraint,
-                            gp_mu=mu, gp_sigma=sigma, status=sol.status)
+                            gp_mu=m0 + m1 * sol.u, gp_sigma=prob.sigma(sol.u),
+                            status=sol.status)
 
 
 @register_filter("none", "the nominal force controller, unfiltered")

@@ -199,7 +199,7 @@ class ForceBoundFilter(SafetyFilter):
             u_hi = min(u_hi, max(u_cap, self.u_min))
         ag = abs(g)
         return ScalarSafetyProblem.cone(u_nom, a, g * gain, self.u_min, u_hi, self.cfg.accel_beta,
-                                        ag * r00, ag * r01, ag * r11)
+                                        ag * r00, ag * r01, 0.0, ag * r11)
 
     def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""

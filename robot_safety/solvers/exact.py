@@ -43,9 +43,9 @@ def solve_exact(p: ScalarSafetyProblem) -> Solution:
     t0 = time.perf_counter()
     u_clip = min(max(p.u_nom, p.u_min), p.u_max)
     g = p.constraint(u_clip)
-    if g >= 0.0 or g >= -FEAS_TOL * p.scale():  # the tolerance only when it matters
+    tol = 0.0 if g >= 0.0 else FEAS_TOL * p.scale()  # the tolerance only when it matters
+    if g >= -tol:
         return Solution(u_clip, True, g, "optimal", "exact", time.perf_counter() - t0)
-    tol = FEAS_TOL * p.scale()
     best: float | None = None
     for r in [*_roots(p), p.u_min, p.u_max]:
         if not (p.u_min <= r <= p.u_max) or not math.isfinite(r):

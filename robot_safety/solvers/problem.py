@@ -49,16 +49,16 @@ class ScalarSafetyProblem:
 
     @classmethod
     def cone(cls, u_nom: float, a: float, b: float, u_min: float, u_max: float, beta: float,
-             r00: float, r01: float, r11: float) -> ScalarSafetyProblem:
-        """The problem with ``R = [[r00, r01], [0, r11]]`` from plain floats (a filter's hot path).
+             r00: float, r01: float, r10: float, r11: float) -> ScalarSafetyProblem:
+        """The problem with ``R = [[r00, r01], [r10, r11]]`` from plain floats (the hot path).
 
-        The same object as the constructor builds (equal to it), in a third of the time: the
-        fields are stored at once rather than one frozen assignment each.
+        A filter's per-step constructor: the same object as the dataclass's constructor builds,
+        in a third of the time (the fields are stored at once, not one frozen assignment each).
         """
         p = object.__new__(cls)
         p.__dict__.update(u_nom=u_nom, a=a, b=b, u_min=u_min, u_max=u_max, beta=beta,
-                          R=np.array([[r00, r01], [0.0, r11]]), _r=[r00, r01, 0.0, r11],
-                          _qp=beta == 0.0 or not (r00 or r01 or r11))
+                          R=np.array([[r00, r01], [r10, r11]]), _r=[r00, r01, r10, r11],
+                          _qp=beta == 0.0 or not (r00 or r01 or r10 or r11))
         return p
 
     @property
@@ -66,11 +66,16 @@ class ScalarSafetyProblem:
         """True when the cone term vanishes."""
         return self._qp  # type: ignore[attr-defined, no-any-return]
 
+    def sigma(self, u: float) -> float:
+        """``|R [1, u]|``: the cone term's standard deviation at ``u`` (0 for a QP's zero ``R``)."""
+        r00, r01, r10, r11 = self._r  # type: ignore[attr-defined]
+        return math.hypot(r00 + r01 * u, r10 + r11 * u)
+
     def constraint(self, u: float) -> float:
         """Left side ``a + b u - beta |R [1, u]|`` (>= 0 is feasible)."""
         if self._qp:  # type: ignore[attr-defined]
             return self.a + self.b * u
-        r00, r01, r10, r11 = self._r  # type: ignore[attr-defined]
+        r00, r01, r10, r11 = self._r  # type: ignore[attr-defined]  # sigma(u), inline: hot path
         return self.a + self.b * u - self.beta * math.hypot(r00 + r01 * u, r10 + r11 * u)
 
     def cone_form(self) -> tuple[float, float, float]:

@@ -202,25 +202,24 @@ class ADPGaussianProcess:
         return self._lowrank
 
     def _prepare_fast(self) -> tuple[Any, ...]:
-        """Per-data constants of :meth:`predict`: the exponent map and the weights.
+        """Per-data constants and buffers of :meth:`predict_values`.
 
         ``log r_i(s) = -|s_i / l|^2 / 2 + (s_i / l^2) . s - |s / l|^2 / 2`` is one (N, 4)
-        matrix times ``[1, s, -|s / l|^2 / 2]``; the projected posterior's factor gets the
-        weights ``alpha`` as one more column, so one product gives the variance's projections
-        and the mean.
+        matrix ``H`` times ``phi = [1, s, -|s / l|^2 / 2]``; ``k_*Y = r * W`` with ``W = [a_1^2,
+        a_2^2 U]`` (2, N); the projected posterior's factor gets the weights ``alpha`` as one
+        more column (``FA``), so one product gives the variance's projections and the mean.
         """
         if self._fast is None:
+            n = self.n_points
             a1, a2 = self.amplitudes[0] ** 2, self.amplitudes[1] ** 2
-            W = np.vstack([np.full(self.n_points, a1), a2 * self.U])  # k_*Y = r * W, (2, N)
             inv_l2 = 1.0 / self.length_scales**2
             H = np.column_stack([-0.5 * (self.S * self.S) @ inv_l2, self.S * inv_l2,
-                                 np.ones(self.n_points)])
-            G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
-            FA = np.hstack([self.lowrank.factor, self._alpha[:, None]])
-            self._fast = (np.ascontiguousarray(H), W, FA, G, inv_l2,
-                          (float(inv_l2[0]), float(inv_l2[1]), float(G[0, 0]), float(G[1, 1]),
-                           self.lowrank.rank, np.array([1.0, 0.0, 0.0, 0.0]),
-                           np.empty((2, self.n_points)), np.empty(self.n_points)))
+                                 np.ones(n)])
+            self._fast = (np.ascontiguousarray(H), np.vstack([np.full(n, a1), a2 * self.U]),
+                          np.hstack([self.lowrank.factor, self._alpha[:, None]]),
+                          float(inv_l2[0]), float(inv_l2[1]), self.kernel.k1.diag_value(),
+                          self.kernel.k2.diag_value(), self.lowrank.rank,
+                          np.array([1.0, 0.0, 0.0, 0.0]), np.empty((2, n)), np.empty(n))
         return self._fast
 
     def predict(self, s: np.ndarray | tuple[float, float], exact: bool = False,
@@ -236,38 +235,34 @@ class ADPGaussianProcess:
         if self.n_points == 0:
             G = np.diag([self.kernel.k1.diag_value(), self.kernel.k2.diag_value()])
             return GPPrediction(np.zeros(2), _chol2(G))
-        if exact:
-            H, W, FA, G, inv_l2, _ = self._prepare_fast()
-            s0, s1 = float(s[0]), float(s[1])
-            z = H @ np.array([1.0, s0, s1, -0.5 * (s0 * s0 * inv_l2[0] + s1 * s1 * inv_l2[1])])
-            np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
-            np.exp(z, out=z)
-            Ks = W * z  # (2, N): k_*Y
-            Kinv = cho_solve((self._L, True), np.eye(self.n_points))
-            return GPPrediction(Ks @ self._alpha, _chol2(G - Ks @ Kinv @ Ks.T))
-        m0, m1, r00, r01, r11 = self.predict_values(float(s[0]), float(s[1]))
+        m0, m1, r00, r01, r11 = self.predict_values(float(s[0]), float(s[1]), exact)
         return GPPrediction(np.array([m0, m1]), np.array([[r00, r01], [0.0, r11]]))
 
-    def predict_values(self, s0: float, s1: float) -> tuple[float, float, float, float, float]:
-        """:meth:`predict` (the projected posterior) in plain floats: the filter's hot path.
+    def predict_values(self, s0: float, s1: float, exact: bool = False,
+                       ) -> tuple[float, float, float, float, float]:
+        """:meth:`predict` in plain floats: the filter's hot path.
 
         Returns ``(m0, m1, r00, r01, r11)``: ``mu(u) = m0 + m1 u`` and ``R = [[r00, r01], [0,
         r11]]``. One (N, 4) x (4,) product for the correlations, one (2, N) x (N, r + 1) for
-        the projections and the means.
+        the projections and the means (``exact``: the full inverse instead).
         """
         if self.n_points == 0:
             p = self.predict((s0, s1))
             return (0.0, 0.0, float(p.chol[0, 0]), float(p.chol[0, 1]), float(p.chol[1, 1]))
-        H, W, FA, _, _, (il0, il1, g00, g11, r, phi, Ks, zbuf) = self._prepare_fast()
+        H, W, FA, il0, il1, g00, g11, r, phi, Ks, zbuf = self._prepare_fast()
         phi[1], phi[2], phi[3] = s0, s1, -0.5 * (s0 * s0 * il0 + s1 * s1 * il1)
         z = np.dot(H, phi, out=zbuf)
         np.maximum(z, -0.5 * _D2_CUTOFF, out=z)  # far points: 1e-30, not subnormal
         np.exp(z, out=z)
         np.multiply(W, z, out=Ks)  # (2, N): k_*Y
-        PA = np.dot(Ks, FA)  # (2, r + 1): projections and the mean
-        P = PA[:, :r]
-        g = (P @ P.T).ravel().tolist()
-        m = PA[:, r].tolist()
+        if exact:
+            m = (Ks @ self._alpha).tolist()
+            g = (Ks @ cho_solve((self._L, True), Ks.T)).ravel().tolist()
+        else:
+            PA = np.dot(Ks, FA)  # (2, r + 1): projections and the mean
+            P = PA[:, :r]
+            g = (P @ P.T).ravel().tolist()
+            m = PA[:, r].tolist()
         return (m[0], m[1], *chol2_values(g00 - g[0], -g[1], g11 - g[3]))
 
     def predict_batch(self, S: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

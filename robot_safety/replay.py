@@ -526,17 +526,20 @@ def _placements(viz: MeshcatVisualizer, window: _RecordingWindow, qs: np.ndarray
     """Each geometry's scaled placement at every configuration of ``qs``: node -> (F, 4, 4).
 
     What :meth:`MeshcatVisualizer.display` sends per frame (``oMg`` times the mesh scale),
-    computed without a meshcat command per geometry and frame: the first frame goes through
-    ``display`` (it names the nodes, in the visualizer's order), the rest are Pinocchio's
-    placements times the same scale matrices, the same arithmetic.
+    computed without a meshcat command per geometry and frame: each geometry's node is named
+    as the visualizer names it, one ``display`` checks that those are the nodes it moves (in
+    its order, which the result keeps), and every frame is Pinocchio's placements times the
+    same scale matrices, the same arithmetic.
     """
     window.frame = {}
     viz.display(qs[0])
-    nodes, window.frame = list(window.frame), None
+    sent, window.frame = list(window.frame), None
     model, data = viz.model, viz.data
     gmodel, gdata = viz.visual_model, viz.visual_data
     objs = list(gmodel.geometryObjects)
-    if len(nodes) != len(objs) or any(
+    nodes = [viz.viewer[viz.getViewerNodeName(o, pin.GeometryType.VISUAL)].path.lower()
+             for o in objs]
+    if sorted(nodes) != sorted(sent) or any(
             type(o.geometry).__name__ in ("Plane", "Halfspace") for o in objs):
         return _placements_by_display(viz, window, qs)  # not one node per mesh: the slow way
     ids = [gmodel.getGeometryId(o.name) for o in objs]
@@ -548,7 +551,8 @@ def _placements(viz: MeshcatVisualizer, window: _RecordingWindow, qs: np.ndarray
         pin.updateGeometryPlacements(model, data, gmodel, gdata)
         for g, (gid, S) in enumerate(zip(ids, scales, strict=True)):
             out[g, f] = gdata.oMg[gid].homogeneous @ S
-    return dict(zip(nodes, out, strict=True))
+    by_node = dict(zip(nodes, out, strict=True))
+    return {node: by_node[node] for node in sent}
 
 
 def _placements_by_display(viz: MeshcatVisualizer, window: _RecordingWindow, qs: np.ndarray,

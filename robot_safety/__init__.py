@@ -8,7 +8,9 @@ with a certified barrier on the TRUE contact force.
 The public API (see :mod:`robot_safety.api`): :func:`load_config` / :func:`build_config`,
 :func:`make_filter` and the filters' :meth:`~SafetyFilter.filter` step, :func:`simulate` with
 its typed :class:`ScenarioResult` and :class:`FilterSummary`, the registries
-(:data:`FILTERS`, :data:`PLANTS`, :data:`ROBOTS`, :data:`SOLVERS`, :data:`CONTACT_LAWS`).
+(:data:`FILTERS`, :data:`PLANTS`, :data:`ROBOTS`, :data:`SOLVERS`, :data:`CONTACT_LAWS`: each a
+:class:`Registry` of :class:`Entry` records) and :func:`setting`, the field of a config section
+of your own.
 Names are imported on first use, so ``import robot_safety`` stays light.
 """
 
@@ -21,7 +23,8 @@ __version__ = "0.1.0"
 
 _EXPORTS: dict[str, str] = {
     "load_config": "robot_safety.config", "build_config": "robot_safety.config",
-    "ScenarioConfig": "robot_safety.config",
+    "ScenarioConfig": "robot_safety.config", "setting": "robot_safety.config",
+    "Registry": "robot_safety.registry", "Entry": "robot_safety.registry",
     "AxisState": "robot_safety.plants.base",
     "make_filter": "robot_safety.filters", "SafetyFilter": "robot_safety.filters",
     "FilterOutput": "robot_safety.filters", "FILTERS": "robot_safety.filters",

@@ -51,7 +51,8 @@ def _states(n: int, rng: np.random.Generator) -> list[AxisState]:
 
 def _load_gp(filt: object, points: int, rng: np.random.Generator) -> None:
     if isinstance(filt, ForceBoundFilter):
-        filt.load_data(*_force_bound_data(points, rng))
+        S, F, S_a, U_a, W_a = _force_bound_data(points, rng)
+        filt.load_data(S, F, S_a, U_a, W_a)
         return
     res = getattr(filt, "residual", None)
     if res is None or points <= 0:
@@ -139,18 +140,36 @@ def _run_bench(points: int, steps: int, arm: bool, cfg: ScenarioConfig | None,
     return rows
 
 
+#: The scenarios of the arm rows: (row label, bundled config).
+ARM_BENCH_SCENARIOS: tuple[tuple[str, str], ...] = (("arm", "panda_case2"),
+                                                   ("mujoco", "panda_mj_wipe"))
+
+
 def _arm_rows(points: int, steps: int, rng: np.random.Generator) -> list[BenchRow]:
+    rows = []
+    for label, scenario in ARM_BENCH_SCENARIOS:
+        if label == "mujoco":
+            try:
+                import mujoco  # noqa: F401
+            except ImportError:  # pragma: no cover - mujoco is a dependency
+                continue
+        rows.extend(_plant_rows(label, scenario, points, rng))
+    return rows
+
+
+def _plant_rows(label: str, scenario: str, points: int,
+                rng: np.random.Generator) -> list[BenchRow]:
     from robot_safety.nominal import NominalForceController
-    from robot_safety.plants.arm import ArmPlant
+    from robot_safety.plants import make_plant
     from robot_safety.profiles import ForceProfile
 
     # A bare loop, not sim.run_episode: this times plant + inner loop + filter without the
     # per-step recording of trajectories.
-    cfg = load_config("panda_case2")
+    cfg = load_config(scenario)
     rows = []
     profile = ForceProfile(cfg.profile)
     for name in filter_names():
-        plant = ArmPlant(cfg)
+        plant = make_plant(cfg)
         filt = make_filter(name, cfg, plant.mass, plant.axis_noise_std, plant.force_noise_std)
         _load_gp(filt, points, rng)
         nominal = NominalForceController(cfg.nominal, cfg.sim.dt)
@@ -169,10 +188,10 @@ def _arm_rows(points: int, steps: int, rng: np.random.Generator) -> list[BenchRo
             nominal.update(meas, f_ref, abs(out.u - u_nom) > 1e-9)
             times[k] = time.perf_counter() - t0
         wall = time.perf_counter() - t_start
-        rows.append(BenchRow(f"arm closed-loop step {name}", float(np.median(times) * 1e6),
+        rows.append(BenchRow(f"{label} closed-loop step {name}", float(np.median(times) * 1e6),
                              float(np.percentile(times, 99) * 1e6),
-                             f"10 s episode in {wall:.2f} s, real-time factor "
-                             f"{cfg.sim.duration / wall:.1f}x"))
+                             f"{scenario}: {cfg.sim.duration:g} s episode in {wall:.2f} s, "
+                             f"real-time factor {cfg.sim.duration / wall:.1f}x"))
     return rows
 
 

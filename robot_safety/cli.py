@@ -19,7 +19,7 @@ from pathlib import Path
 
 from robot_safety import __version__
 from robot_safety.config import bundled_configs, check_filter_name, load_config
-from robot_safety.errors import ConfigError, RobotSafetyError
+from robot_safety.errors import ConfigError, InputError, RobotSafetyError
 
 DEFAULT_CONFIG = "panda_case2"
 DEFAULT_FILTER = "gpracbf"
@@ -74,16 +74,40 @@ def _filter_arg(name: str) -> str:
     return name
 
 
+#: ``--log-level`` choices, by name.
+LOG_LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "warning": logging.WARNING,
+              "error": logging.ERROR}
+
+#: The level of the progress lines: between INFO and WARNING, shown by default, hidden by
+#: ``-q`` and ``--log-level warning`` or ``error``.
+PROGRESS = 25
+logging.addLevelName(PROGRESS, "PROGRESS")
+
+
+def _logging_args(p: argparse.ArgumentParser, default: object) -> None:
+    """Add ``-v``, ``-q`` and ``--log-level`` to ``p``.
+
+    ``default`` is SUPPRESS on a subcommand, so that a flag given before the subcommand stays.
+    """
+    p.add_argument("-v", "--verbose", action="store_true", default=default,
+                   help="log details (as --log-level info)")
+    p.add_argument("-q", "--quiet", action="store_true", default=default,
+                   help="only the result and errors: no progress lines, no warnings (as "
+                   "--log-level error)")
+    p.add_argument("--log-level", choices=tuple(LOG_LEVELS), default=default,
+                   help="what is logged to stderr: debug, info (and progress), warning, error "
+                   "(default: progress lines and warnings)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser."""
     p = _Parser(prog="robot-safety", description="Force-control safety filters for robots in "
                 "contact (CBF, aCBF, RaCBF, GPCBF, GPRaCBF).")
-    p.add_argument("-v", "--verbose", action="store_true", help="log details")
+    _logging_args(p, None)
     p.add_argument("--version", action="version", version=f"robot-safety {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     common = _Parser(add_help=False)
-    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                        help="log details")
+    _logging_args(common, argparse.SUPPRESS)
 
     def scenario_args(sp: argparse.ArgumentParser) -> None:
         sp.add_argument("config", nargs="?", default=DEFAULT_CONFIG,
@@ -158,18 +182,74 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_T_START = time.perf_counter()
+_T_EPOCH = time.time()  # the progress lines' time origin (a log record's ``created``)
 
 
-def _filters() -> dict:
-    """The registered filters (importing the package registers them)."""
-    import robot_safety.filters
 
-    return dict(robot_safety.filters.FILTERS)
+
+_PROGRESS_LOG = logging.getLogger(f"{__package__}.progress")  # robot_safety.progress
 
 
 def _progress(line: str) -> None:
-    print(f"  [{time.perf_counter() - _T_START:7.1f} s] {line}", file=sys.stderr, flush=True)
+    """A progress line: logged at :data:`PROGRESS`, shown unless ``-q`` or a higher level."""
+    _PROGRESS_LOG.log(PROGRESS, line)
+
+
+def _progress_fn() -> Callable[[str], None] | None:
+    """:func:`_progress`, or None when progress lines are not shown (nothing to compute)."""
+    return _progress if _PROGRESS_LOG.isEnabledFor(PROGRESS) else None
+
+
+class _ProgressHandler(logging.Handler):
+    """Progress lines on the current ``sys.stderr``, after the command's elapsed time."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            print(f"  [{record.created - _T_EPOCH:7.1f} s] {record.getMessage()}",
+                  file=sys.stderr, flush=True)
+        except Exception:  # a log line never ends the command
+            self.handleError(record)
+
+
+def log_level(args: argparse.Namespace) -> int:
+    """The level ``-v`` / ``-q`` / ``--log-level`` ask for (default :data:`PROGRESS`).
+
+    Raises:
+        InputError: more than one of them is given.
+    """
+    given = [flag for flag, on in (("-v", args.verbose), ("-q", args.quiet),
+                                   ("--log-level", args.log_level)) if on]
+    if len(given) > 1:
+        raise InputError(f"{' and '.join(given)}: give one of -v, -q and --log-level")
+    if args.log_level:
+        return LOG_LEVELS[args.log_level]
+    if args.quiet:
+        return logging.ERROR
+    return logging.INFO if args.verbose else PROGRESS
+
+
+def _configure_logging(level: int) -> Callable[[], None]:
+    """Log robot_safety's records at ``level`` and up to stderr; returns the undo.
+
+    Progress lines (:data:`PROGRESS`) have their own handler, with the elapsed time; other
+    libraries log their warnings and errors only (their errors only with ``-q``).
+    """
+    logging.basicConfig(format="%(levelname)s %(name)s: %(message)s")
+    root, package = logging.getLogger(), logging.getLogger("robot_safety")
+    before = (root.level, package.level, _PROGRESS_LOG.propagate)
+    root.setLevel(max(level, logging.WARNING))
+    package.setLevel(level)
+    handler = _ProgressHandler()
+    _PROGRESS_LOG.addHandler(handler)
+    _PROGRESS_LOG.propagate = False
+
+    def undo() -> None:
+        _PROGRESS_LOG.removeHandler(handler)
+        root.setLevel(before[0])
+        package.setLevel(before[1])
+        _PROGRESS_LOG.propagate = before[2]
+
+    return undo
 
 
 def _cmd_list() -> int:
@@ -184,21 +264,19 @@ def _cmd_list() -> int:
             header.append(line.lstrip("# ").strip())
         print(textwrap.fill(" ".join(header), width=100, initial_indent=f"  {name:<14} ",
                             subsequent_indent=" " * 17, break_on_hyphens=False))
-    print("filters:")
-    filters = _filters()
-    width = max(map(len, filters), default=8)
-    for name, entry in filters.items():
-        print(f"  {name:<{width}} {entry.description}")
-    from robot_safety.plants import PLANT_DESCRIPTIONS
-    from robot_safety.robot import ROBOTS
+    from robot_safety.registry import FILTERS, PLANTS, ROBOTS
 
+    print("filters:")
+    width = max(map(len, FILTERS), default=8)
+    for filt in FILTERS.entries():
+        print(f"  {filt.name:<{width}} {filt.description}")
     print("plants:")
-    for name, text in PLANT_DESCRIPTIONS.items():
-        print(f"  {name:<10} {text}")
+    for plant in PLANTS.entries():
+        print(f"  {plant.name:<10} {plant.description}")
     print("robots (arm.robot, robot-safety list --robots; or any example-robot-data name with "
           "arm.frame, or arm.urdf):")
-    for name, spec in ROBOTS.items():
-        print(f"  {name:<8} {spec.description}")
+    for robot in ROBOTS.entries():
+        print(f"  {robot.name:<8} {robot.description}")
     return 0
 
 
@@ -245,12 +323,13 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     else:
         filters = args.filters or list(cfg.filters)
     out = args.out or default_out_dir(cfg)
-    print(f"{shown(cfg.scenario)} ({cfg.plant}, barrier={cfg.filter.barrier}): "
-          f"{', '.join(filters)} -> {shown(out)}", flush=True)
+    if not args.quiet_output:
+        print(f"{shown(cfg.scenario)} ({cfg.plant}, barrier={cfg.filter.barrier}): "
+              f"{', '.join(filters)} -> {shown(out)}", flush=True)
     jobs = 1
     if args.command == "compare":
         jobs = args.jobs or max(1, min(len(filters), _cores()))
-    summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress,
+    summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress_fn(),
                            overrides=args.overrides, command=["robot-safety", *args.argv],
                            force=args.force, jobs=jobs,
                            config_path=resolve_config_path(args.config))
@@ -313,11 +392,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                   filters=tuple(args.filters or cfg.filters), seed=seed, runs=runs)
     name = re.sub(r"[^A-Za-z0-9_.-]+", "_", cfg.scenario).strip("._")[:MAX_FOLDER_NAME]
     out = args.out or Path("runs") / f"sweep-{name or 'scenario'}-{time.strftime('%Y%m%d-%H%M%S')}"
-    validate_study(study, _progress)
-    print(f"sweep {shown(cfg.scenario)}: {study.runs} runs x {', '.join(study.filters)} -> "
-          f"{shown(out)}", flush=True)
+    validate_study(study, _progress_fn())
+    if not args.quiet_output:
+        print(f"sweep {shown(cfg.scenario)}: {study.runs} runs x {', '.join(study.filters)} "
+              f"-> {shown(out)}", flush=True)
     summary = run_sweep(study, out, workers=args.workers, address=args.address,
-                        progress=_progress, validated=True, command=["robot-safety", *args.argv])
+                        progress=_progress_fn(), validated=True,
+                        command=["robot-safety", *args.argv])
     width = max(map(len, summary["filters"]), default=8)
     empty = []
     for name, s in summary["filters"].items():
@@ -364,13 +445,19 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     args.argv = argv
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        level = log_level(args)
+    except InputError as exc:
+        print(f"robot-safety: error: {exc}", file=sys.stderr)
+        return 2
+    args.quiet_output = level > PROGRESS  # the result only: no header line either
+    undo = _configure_logging(level)
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return _dispatch(args)
     finally:
         signal.signal(signal.SIGTERM, previous)
+        undo()
 
 
 def _dispatch(args: argparse.Namespace) -> int:

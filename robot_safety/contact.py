@@ -1,7 +1,8 @@
-"""Contact laws along the penetration axis: Kelvin-Voigt (eqs. 42, 43) and Hunt-Crossley (eq. 46).
+"""Contact laws along the penetration axis: Kelvin-Voigt (eq. 43), Hunt-Crossley (eq. 46), layered.
 
-:data:`CONTACT_LAWS` maps ``contact.true.law`` to a builder; :func:`register_contact_law`
-adds one (a :class:`ContactModel` subclass and its builder, in one module).
+:data:`CONTACT_LAWS` (:data:`robot_safety.registry.CONTACT_LAWS`) maps ``contact.true.law`` to a
+builder; :func:`register_contact_law` adds one (a :class:`ContactModel` subclass and its builder,
+in one module), with a config section of its own if it has keys beyond ``contact.true``.
 
 Sign convention (docs/method.md §1): penetration ``x > 0`` is contact; the force ``f_c`` of the
 surface on the robot is negative when pressing, zero out of contact, and never positive (a
@@ -14,9 +15,11 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
-from robot_safety.config import ContactTrueConfig
-from robot_safety.errors import ConfigError, ScenarioError, did_you_mean
+from robot_safety.config import ContactTrueConfig, ScenarioConfig
+from robot_safety.errors import ConfigError, ScenarioError
+from robot_safety.registry import CONTACT_LAWS
 
 
 class ContactModel(ABC):
@@ -84,6 +87,37 @@ class HuntCrossley(ContactModel):
         return min(0.0, -self.stiffness * xn - self.damping * xdot * xn)
 
 
+@dataclass(frozen=True)
+class Layered(ContactModel):
+    """A soft layer on a stiff substrate: Kelvin-Voigt whose stiffness steps up at a depth.
+
+    ``f_c = -k x - b xdot`` down to ``x = depth``, then ``f_c = -k depth - k_deep (x - depth) -
+    b xdot`` (continuous force, the stiffness jumping from ``k`` to ``k_deep``), clamped to
+    ``f_c <= 0``: a coating, a rubber pad on a steel plate, a thin part on its fixture.
+
+    Attributes:
+        stiffness: k of the layer [N/m].
+        damping: b [N s/m].
+        depth: layer thickness [m].
+        deep_stiffness: k_deep of the substrate [N/m].
+    """
+
+    stiffness: float
+    damping: float
+    depth: float
+    deep_stiffness: float
+
+    def force(self, x: float, xdot: float) -> float:
+        """Contact force [N]."""
+        if x <= 0.0:
+            return 0.0
+        if x <= self.depth:
+            static = -self.stiffness * x
+        else:
+            static = -self.stiffness * self.depth - self.deep_stiffness * (x - self.depth)
+        return min(0.0, static - self.damping * xdot)
+
+
 #: Largest ``omega dt`` of the contact oscillation an integration step may take: semi-implicit
 #: Euler is stable below 2 and its frequency error at 0.3 is below 1 %.
 MAX_OMEGA_DT: float = 0.3
@@ -134,29 +168,61 @@ def check_integrable(law: ContactModel, f_limit: float, mass: float, dt_sub: flo
             + remedy.format(factor=f"{factor:.3g}", mass=f"{mass_needed:.3g}"))
 
 
-#: Contact law name (``contact.true.law``) -> builder from the ``contact.true`` section.
-CONTACT_LAWS: dict[str, Callable[[ContactTrueConfig], ContactModel]] = {}
+#: What a registered law is: ``build(cfg.contact.true)``, or ``build(cfg.contact.true, section)``
+#: for a law that owns a config section.
+ContactLawBuilder = Callable[..., ContactModel]
 
 
-def register_contact_law(name: str,
-                         build: Callable[[ContactTrueConfig], ContactModel]) -> None:
-    """Make ``contact.true.law = name`` build its law with ``build(cfg.contact.true)``."""
-    CONTACT_LAWS[name] = build
+def register_contact_law(name: str, build: ContactLawBuilder | None = None, *,
+                         description: str = "", section: str = "",
+                         config: type | None = None) -> Any:
+    """Make ``contact.true.law = name`` build its law with ``build(cfg.contact.true)``.
+
+    Without ``build`` it returns a decorator that registers the function.
+
+    Args:
+        name: the ``contact.true.law`` name.
+        build: the builder.
+        description: one line for ``robot-safety list``.
+        section: the config section it owns (default: ``name`` when ``config`` is given).
+        config: that section's frozen dataclass (fields made with
+            :func:`robot_safety.config.setting`): the law is built as
+            ``build(cfg.contact.true, cfg.section(section))``.
+    """
+    return CONTACT_LAWS.register(name, build, description=description, section=section,
+                                 config=config)
 
 
-register_contact_law("kelvin_voigt", lambda c: KelvinVoigt(stiffness=c.k, damping=c.b))
+register_contact_law("kelvin_voigt", lambda c: KelvinVoigt(stiffness=c.k, damping=c.b),
+                     description="linear spring-damper (eq. 43): contact.true.k, b")
 register_contact_law("hunt_crossley",
-                     lambda c: HuntCrossley(stiffness=c.k, damping=c.b, exponent=c.n))
+                     lambda c: HuntCrossley(stiffness=c.k, damping=c.b, exponent=c.n),
+                     description="Hunt-Crossley (eq. 46): contact.true.k, b, n")
+register_contact_law("layered", lambda c: Layered(stiffness=c.k, damping=c.b,
+                                                  depth=c.layer_depth,
+                                                  deep_stiffness=c.k_deep),
+                     description="a soft layer on a stiff substrate: contact.true.k, b, "
+                                 "layer_depth, k_deep")
 
 
-def make_contact_law(cfg: ContactTrueConfig) -> ContactModel:
+def make_contact_law(cfg: ScenarioConfig | ContactTrueConfig) -> ContactModel:
     """The TRUE contact law named by ``contact.true`` (shared by every plant).
 
+    Args:
+        cfg: the scenario (a law that owns a section reads it from there), or its
+            ``contact.true`` section alone.
+
     Raises:
-        ConfigError: an unregistered law.
+        ConfigError: an unregistered law, or a law that owns a section given
+            ``contact.true`` alone.
     """
-    if cfg.law not in CONTACT_LAWS:
-        raise ConfigError(f"contact.true.law: '{cfg.law}' is not allowed"
-                          f"{did_you_mean(cfg.law, CONTACT_LAWS)} (allowed: "
-                          f"{', '.join(CONTACT_LAWS)})")
-    return CONTACT_LAWS[cfg.law](cfg)
+    true = cfg.contact.true if isinstance(cfg, ScenarioConfig) else cfg
+    entry = CONTACT_LAWS.entry(true.law)
+    build = CONTACT_LAWS[true.law]
+    if not entry.section:
+        return build(true)
+    if not isinstance(cfg, ScenarioConfig):
+        raise ConfigError(f"contact.true.law = '{true.law}' reads its section "
+                          f"[{entry.section}]: build it with make_contact_law(cfg), cfg the "
+                          f"scenario")
+    return build(true, cfg.section(entry.section))

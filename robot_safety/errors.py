@@ -23,6 +23,17 @@ class ConfigError(RobotSafetyError, ValueError):
     """
 
 
+class UnknownNameError(ConfigError, KeyError):
+    """A name that no registry holds (a filter, solver, plant, contact law or robot).
+
+    A :class:`ConfigError` naming the key, the nearest name and the allowed ones, and a
+    ``KeyError`` so that a registry is a mapping like any other.
+    """
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
 class InputError(RobotSafetyError, ValueError):
     """A user-supplied file or argument (not a config key) is unusable."""
 

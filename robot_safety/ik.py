@@ -162,7 +162,7 @@ def solve_tool_axis_ik(model: pin.Model, frame_id: int, p_target_in_world: np.nd
                        axis_in_world: np.ndarray, *, limit_margin: float = LIMIT_MARGIN,
                        min_sigma: float = MIN_SIGMA, restarts: int = 24, seed: int = 0,
                        tolerance: float = 1e-9, max_iterations: int = 300,
-                       max_step: float = 0.3) -> IKResult:
+                       max_step: float = 0.3, q_initial: np.ndarray | None = None) -> IKResult:
     """A configuration with the frame at ``p_target_in_world`` and its z axis along ``axis``.
 
     Every joint must have one degree of freedom (revolute, prismatic or continuous), as the
@@ -181,6 +181,8 @@ def solve_tool_axis_ik(model: pin.Model, frame_id: int, p_target_in_world: np.nd
         tolerance: position [m] and axis [rad] error at which an attempt has converged.
         max_iterations: iterations per attempt.
         max_step: largest change of one joint in one iteration [rad or m].
+        q_initial: the first attempt's start (nq,) (default: the neutral configuration, a
+            joint outside its range at its middle); the restarts perturb it.
 
     Returns:
         The posture of the first attempt that meets the task, the margins and ``min_sigma``.
@@ -200,7 +202,8 @@ def solve_tool_axis_ik(model: pin.Model, frame_id: int, p_target_in_world: np.nd
     half[bounded] = 0.5 * (hi[bounded] - lo[bounded])
     half_min = float(np.min(half, initial=1.0))  # r_0: the narrowest joint moves at gain k
     q_neutral = pin.neutral(model)
-    theta0 = _coordinates(model, q_neutral, q_neutral)
+    theta0 = _coordinates(model, q_neutral if q_initial is None else np.asarray(q_initial),
+                          q_neutral)
     # a joint whose neutral lies outside its range starts at its middle
     theta0 = np.where((theta0 < lo) | (theta0 > hi), mid, theta0)
     rng = np.random.default_rng(seed)
@@ -311,7 +314,8 @@ def frame_reach(model: pin.Model, frame_id: int) -> tuple[np.ndarray, float]:
 
 def find_start_posture(arm: Arm, frame: str, normal_in_world: Sequence[float],
                        tcp_start: Sequence[float] = (), *, limit_margin: float = LIMIT_MARGIN,
-                       min_sigma: float = MIN_SIGMA, seed: int = 0) -> IKResult:
+                       min_sigma: float = MIN_SIGMA, seed: int = 0,
+                       q_initial: np.ndarray | None = None) -> IKResult:
     """The start posture of a scenario: the tool on ``tcp_start``, along the inward normal.
 
     Args:
@@ -325,6 +329,7 @@ def find_start_posture(arm: Arm, frame: str, normal_in_world: Sequence[float],
         limit_margin: distance kept from the joint limits [rad or m].
         min_sigma: smallest singular value accepted of the frame Jacobian.
         seed: seed of the restarts.
+        q_initial: where the first attempt starts (nq,) (default: the neutral configuration).
 
     Returns:
         The posture and its numbers (:class:`IKResult`).
@@ -344,7 +349,7 @@ def find_start_posture(arm: Arm, frame: str, normal_in_world: Sequence[float],
     for target in targets:
         try:
             result = solve_tool_axis_ik(arm.model, fid, target, axis, limit_margin=limit_margin,
-                                        min_sigma=min_sigma, seed=seed)
+                                        min_sigma=min_sigma, seed=seed, q_initial=q_initial)
         except NoPostureFoundError as exc:
             best = exc.best if best is None else best
             continue

@@ -15,11 +15,28 @@ from typing import Any
 
 import numpy as np
 
-from robot_safety.sim import RunResult
+from robot_safety.loop import RunResult, episode_outcome
 
-#: The verdicts of :func:`safety_status`.
-VERDICTS: tuple[str, ...] = ("safe", "violating", "learning-violation", "incomplete",
+#: The verdicts of :func:`safety_status`: the ``status`` of a ``summary.json`` entry and of a
+#: sweep's ``runs.csv`` row. Tables show them upper-case (:func:`status_label`).
+VERDICTS: tuple[str, ...] = ("safe", "violated", "violated-in-learning", "incomplete",
                              "diverged", "no-contact", "unknown")
+
+#: Earlier spellings of :data:`VERDICTS` (robot_safety 0.1.0 files), read as their verdict.
+LEGACY_VERDICTS: dict[str, str] = {"violating": "violated",
+                                   "learning-violation": "violated-in-learning"}
+
+
+def verdict_name(status: object) -> str | None:
+    """``status`` as one of :data:`VERDICTS` (earlier spellings mapped), or None if it is none."""
+    text = LEGACY_VERDICTS.get(str(status), str(status))
+    return text if text in VERDICTS else None
+
+
+def status_label(status: object) -> str:
+    """How a table shows a verdict: the same word upper-case (``VIOLATED-IN-LEARNING``)."""
+    name = verdict_name(status)
+    return (name or str(status)).upper()
 
 #: Contact is a TRUE force beyond this many standard deviations of the force sensor's noise ...
 CONTACT_SIGMAS: float = 3.0
@@ -70,7 +87,8 @@ class EpisodeSummary:
     Attributes:
         episode: 1-based index.
         steps: control steps run.
-        stop_reason: ``"horizon"`` or why it stopped early.
+        stop_reason: ``"horizon"`` or why the run stopped being valid.
+        outcome: how it went: ``complete``, its first fallback and why, or infeasible steps.
         violations: steps with the TRUE force below the limit.
         infeasible_steps: steps whose safety problem had no solution.
         counters: the plant's counters (arm: torque saturation, joint limits; sensor faults).
@@ -80,6 +98,7 @@ class EpisodeSummary:
     episode: int
     steps: int
     stop_reason: str
+    outcome: str
     violations: int
     infeasible_steps: int
     counters: dict[str, int] = field(default_factory=dict)
@@ -88,6 +107,7 @@ class EpisodeSummary:
     def to_dict(self) -> dict[str, Any]:
         """Its ``episode_log`` entry in ``summary.json``."""
         return {"episode": self.episode, "steps": self.steps, "stop_reason": self.stop_reason,
+                "outcome": self.outcome,
                 "violations": self.violations, "infeasible_steps": self.infeasible_steps,
                 **self.counters, **self.learning}
 
@@ -131,6 +151,14 @@ class FilterSummary:
             :data:`CONTACT_MIN_STEPS` steps of the reported episode.
         violations_all_episodes, max_violation_all_episodes_N, infeasible_steps_all_episodes:
             the same over every episode, learning ones included.
+        fallback_events, fallback_steps: the filter's switches into its fallback, and the
+            steps it acted, over every episode.
+        max_violation_in_fallback_N: the largest TRUE violation while the fallback acted (0 if
+            none).
+        bound_miss_rate: certified filters: the fraction of the reported episode's windows of
+            readings (in contact, the filter's own command) whose mean fell below the certified
+            bound (None for other filters, or without such windows).
+        bound_miss_rate_all_episodes: the same over every episode.
         filter_time_us, step_time_us: per-step timings.
         counters: the plant's counters of the reported episode.
         theta_hat_final: the adapted ``[k, b]`` at the end (adaptive filters).
@@ -158,6 +186,11 @@ class FilterSummary:
     violations_all_episodes: int
     max_violation_all_episodes_N: float
     infeasible_steps_all_episodes: int
+    fallback_events: int
+    fallback_steps: int
+    max_violation_in_fallback_N: float
+    bound_miss_rate: float | None
+    bound_miss_rate_all_episodes: float | None
     filter_time_us: Timing
     step_time_us: Timing
     counters: dict[str, int]
@@ -190,6 +223,12 @@ class FilterSummary:
         out["infeasible_steps_all_episodes"] = self.infeasible_steps_all_episodes
         out["violations_all_episodes"] = self.violations_all_episodes
         out["max_violation_all_episodes_N"] = self.max_violation_all_episodes_N
+        out["fallback_events"] = self.fallback_events
+        out["fallback_steps"] = self.fallback_steps
+        out["max_violation_in_fallback_N"] = self.max_violation_in_fallback_N
+        if self.bound_miss_rate_all_episodes is not None:
+            out["bound_miss_rate"] = self.bound_miss_rate
+            out["bound_miss_rate_all_episodes"] = self.bound_miss_rate_all_episodes
         out["barrier"] = self.barrier
         out.update(self.counters)
         if self.theta_hat_final is not None:
@@ -230,9 +269,14 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
     m = trajectory_metrics(final, f_limit)
     episodes = [EpisodeSummary(
         episode=ep.index + 1, steps=ep.steps, stop_reason=ep.stop_reason,
+        outcome=episode_outcome(ep),
         violations=int(np.sum(ep.trajectory["f_true"] < f_limit)),
         infeasible_steps=int(np.sum(~ep.trajectory["feasible"])),
-        counters=dict(ep.counters), learning=dict(ep.learning)) for ep in run.episodes]
+        counters={**ep.counters, "fallback_events": len(ep.fallback_events),
+                  "fallback_steps": ep.fallback_steps},
+        learning=dict(ep.learning)) for ep in run.episodes]
+    in_fallback = [ep.trajectory["margin"][ep.trajectory["fallback"] != 0]
+                   for ep in run.episodes if "fallback" in ep.trajectory]
     stats = dict(run.filter_stats)
     gp = None
     if "gp_points" in stats:
@@ -248,7 +292,7 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
         min_margin_N=float(m["min_margin_N"]), max_violation_N=float(m["max_violation_N"]),
         constrained_mean_margin_N=float(m["constrained_mean_margin_N"]),
         force_rmse_N=float(m["force_rmse_N"]), infeasible_steps=int(m["infeasible_steps"]),
-        episodes=len(run.episodes), completed=run.final.stop_reason == "horizon",
+        episodes=len(run.episodes), completed=run.completed,
         diverged=run.diverged is not None,
         diverged_reason=None if run.diverged is None else run.diverged.stop_reason,
         contact_made=made_contact(final["f_true"], contact_threshold(f_limit, force_noise_std)),
@@ -258,6 +302,12 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
             (max(0.0, -float(np.min(ep.trajectory["margin"]))) for ep in run.episodes
              if len(ep.trajectory["margin"])), default=0.0)),
         infeasible_steps_all_episodes=sum(ep.infeasible_steps for ep in episodes),
+        fallback_events=sum(len(ep.fallback_events) for ep in run.episodes),
+        fallback_steps=sum(ep.fallback_steps for ep in run.episodes),
+        max_violation_in_fallback_N=float(max((max(0.0, -float(np.min(m))) for m in in_fallback
+                                               if len(m)), default=0.0)),
+        bound_miss_rate=_miss_rate([run.final]),
+        bound_miss_rate_all_episodes=_miss_rate(run.episodes),
         filter_time_us=Timing.of(final["filter_time_us"]),
         step_time_us=Timing.of(final["step_time_us"]),
         counters=dict(run.final.counters),
@@ -266,6 +316,13 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
         gp=gp, episode_log=episodes, filter_stats=stats)
     fields["status"] = safety_status(fields)
     return FilterSummary(**fields)
+
+
+def _miss_rate(episodes: list[Any]) -> float | None:
+    """Bound misses over bound checks of ``episodes`` (None without checks)."""
+    checks = sum(ep.counters.get("bound_checks", 0) for ep in episodes)
+    misses = sum(ep.counters.get("bound_misses", 0) for ep in episodes)
+    return misses / checks if checks else None
 
 
 def _number(value: Any) -> float | None:
@@ -277,7 +334,7 @@ def _number(value: Any) -> float | None:
 def safety_status(entry: Mapping[str, Any]) -> str:
     """Safety verdict of one filter's entry (a ``summary.json`` entry or summary fields).
 
-    ``"violating"`` (violations > 0 in the reported episode), ``"learning-violation"`` (none in
+    ``"violated"`` (violations > 0 in the reported episode), ``"violated-in-learning"`` (none in
     the reported episode, but an earlier learning episode violated: on a real robot that
     happened), ``"incomplete"`` (none, but the reported episode stopped early: learning did not
     finish), ``"diverged"`` (the state, a command or a sensor became unusable: nothing about
@@ -291,12 +348,12 @@ def safety_status(entry: Mapping[str, Any]) -> str:
     if v is None:
         return "unknown"
     if v > 0:
-        return "violating"
+        return "violated"
     if entry.get("contact_made") is False:
         return "no-contact"
     every = _number(entry.get("violations_all_episodes"))
     if every is not None and every > 0:
-        return "learning-violation"
+        return "violated-in-learning"
     return "incomplete" if entry.get("completed") is False else "safe"
 
 

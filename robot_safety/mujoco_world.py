@@ -121,7 +121,7 @@ from robot_safety.workpiece import Box, Cylinder, Plane, Sphere, Workpiece, make
 
 try:
     import mujoco
-except ImportError:  # pragma: no cover - exercised only without the extra
+except ImportError:  # pragma: no cover - a dependency; missing only in a broken install
     mujoco = None
 
 log = logging.getLogger(__name__)
@@ -147,10 +147,12 @@ MAX_RENDER_SIZE: tuple[int, int] = (1920, 1080)
 ROBOT_RGBA: tuple[float, ...] = (0.82, 0.82, 0.85, 1.0)
 #: Names of the elements this module adds to the robot's scene.
 TOOL_BODY, FT_SITE, TOUCH_SITE = "rs_tool", "rs_ft_site", "rs_touch_zone"
+POINT_SITE = "rs_tool_point"
 FORCE_SENSOR, TORQUE_SENSOR, TOUCH_SENSOR = "rs_ft_force", "rs_ft_torque", "rs_touch"
 
 
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL) if mujoco is not None else 0
+_OBJ_SITE = int(mujoco.mjtObj.mjOBJ_SITE) if mujoco is not None else 0
 
 
 class RenderingUnavailableError(RobotSafetyError, RuntimeError):
@@ -159,7 +161,8 @@ class RenderingUnavailableError(RobotSafetyError, RuntimeError):
 
 def _require_mujoco() -> None:
     if mujoco is None:
-        raise ImportError("the MuJoCo true world needs mujoco: pip install 'robot_safety[mujoco]'")
+        raise ImportError("the MuJoCo true world needs mujoco (a dependency of robot_safety): "
+                          "pip install mujoco")
 
 
 def _check(value: float, key: str, *, gt: float | None = None, ge: float | None = None,
@@ -215,6 +218,19 @@ class Tool(ABC):
     def bounding_radius(self) -> float:
         """Radius of the smallest ball about :attr:`centre_in_tool` holding the tool [m]."""
 
+    @property
+    @abstractmethod
+    def reference_point_in_tool(self) -> np.ndarray:
+        """The point whose distance from a part gives the penetration, in the tool frame (3,).
+
+        A ball's centre (penetration ``r - d``), a flat face's centre (penetration ``-d``).
+        """
+
+    @property
+    def reach(self) -> float:
+        """How far the surface lies from :attr:`reference_point_in_tool` in contact [m]."""
+        return 0.0
+
     @abstractmethod
     def inertia_about_centre(self, mass: float) -> np.ndarray:
         """Principal moments of inertia of a solid of this shape and ``mass`` [kg m^2], (3,)."""
@@ -246,6 +262,16 @@ class SphereTool(Tool):
 
     @property
     def bounding_radius(self) -> float:
+        """The radius [m]."""
+        return self.radius
+
+    @property
+    def reference_point_in_tool(self) -> np.ndarray:
+        """The centre ``(0, 0, -r)``."""
+        return self.centre_in_tool
+
+    @property
+    def reach(self) -> float:
         """The radius [m]."""
         return self.radius
 
@@ -291,6 +317,11 @@ class DiscTool(Tool):
     def bounding_radius(self) -> float:
         """``sqrt(R^2 + (t / 2)^2)`` [m]."""
         return math.hypot(self.radius, 0.5 * self.thickness)
+
+    @property
+    def reference_point_in_tool(self) -> np.ndarray:
+        """The contact face's centre, the TCP ``(0, 0, 0)``."""
+        return np.zeros(3)
 
     def inertia_about_centre(self, mass: float) -> np.ndarray:
         """Solid cylinder: ``m (3 R^2 + t^2) / 12`` across, ``m R^2 / 2`` about the axis."""
@@ -590,6 +621,8 @@ class MujocoWorld:
         sign[self._tool_geom_ids] = 1.0
         self._sign_if_geom2 = sign  # +1 when a contact's second geom is the tool's
         self._site = m.site(FT_SITE).id
+        self._point_site = m.site(POINT_SITE).id
+        self._velocity6 = np.zeros(6)
         f_adr, t_adr = m.sensor(FORCE_SENSOR).adr[0], m.sensor(TORQUE_SENSOR).adr[0]
         self._force_slice = slice(int(f_adr), int(f_adr) + 3)
         self._torque_slice = slice(int(t_adr), int(t_adr) + 3)
@@ -666,6 +699,8 @@ class MujocoWorld:
         self.tool.add_geom(body, geom)
         body.add_site(name=FT_SITE, pos=[0.0, 0.0, -self.tool.extent], size=[0.004, 0.0, 0.0],
                       rgba=[0.2, 0.6, 0.9, 1.0])
+        body.add_site(name=POINT_SITE, pos=self.tool.reference_point_in_tool,
+                      size=[0.002, 0.0, 0.0], rgba=[0.0, 0.0, 0.0, 0.0], group=5)
         # a touch sensor's zone: a hidden ball twice the tool's size holding every contact point
         body.add_site(name=TOUCH_SITE, type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       pos=self.tool.centre_in_tool,
@@ -784,6 +819,32 @@ class MujocoWorld:
             mujoco.mj_step(m, d, self.substeps - 1)
         mujoco.mj_forward(m, d)
 
+    def hold(self, tau: np.ndarray) -> None:
+        """Apply the joint torques ``tau`` (nv,) [N m] at the current state, time not advanced.
+
+        Every output is re-evaluated with them (e.g. the F/T sensor of an arm held at rest by
+        ``tau = bias_torques()``: the tool's weight alone).
+        """
+        self._data.ctrl[:] = tau
+        mujoco.mj_forward(self._model, self._data)
+
+    def bias_torques(self) -> np.ndarray:
+        """Gravity and velocity-product joint torques (nv,) [N m] now, Pinocchio order.
+
+        MuJoCo's ``qfrc_bias``; at rest, the torques that hold the arm still.
+        """
+        return self._data.qfrc_bias[self._dadr].copy()
+
+    def tool_point_in_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) [m] and velocity (3,) [m/s] of the tool's reference point (copies).
+
+        The point is :attr:`Tool.reference_point_in_tool` (a ball's centre, a disc face's
+        centre), a site of the tool body.
+        """
+        res = self._velocity6
+        mujoco.mj_objectVelocity(self._model, self._data, _OBJ_SITE, self._point_site, res, 0)
+        return self._data.site_xpos[self._point_site].copy(), res[3:].copy()
+
     @property
     def q(self) -> np.ndarray:
         """Joint positions (nv,) [rad or m], Pinocchio order (a copy)."""
@@ -859,6 +920,10 @@ class MujocoWorld:
         s = self._data.sensordata
         return FTReading(s[self._force_slice].copy(), s[self._torque_slice].copy())
 
+    def ft_force(self) -> np.ndarray:
+        """The wrist F/T sensor's force (3,) [N] in the sensor site frame (a copy)."""
+        return self._data.sensordata[self._force_slice].copy()
+
     def sensor_rotation_in_world(self) -> np.ndarray:
         """Orientation of the F/T sensor site (its axes in world columns), (3, 3)."""
         return self._data.site_xmat[self._site].reshape(3, 3).copy()
@@ -867,6 +932,10 @@ class MujocoWorld:
         """Centre of the tool's geom (a sphere tip's centre, a disc's mid-plane centre), (3,)."""
         d, b = self._data, self._tool_body
         return d.xpos[b] + d.xmat[b].reshape(3, 3) @ self._tool_centre_in_body
+
+    def tcp_position_in_world(self) -> np.ndarray:
+        """The contact frame's position (3,) [m] in the true world (a copy)."""
+        return self._data.xpos[self._tool_body].copy()
 
     def tcp_pose_in_world(self) -> tuple[np.ndarray, np.ndarray]:
         """The contact frame's position (3,) [m] and rotation (3, 3) in the true world."""

@@ -13,11 +13,16 @@ Scene, per trajectory (world frame, z up, metres):
   then ``display(q)`` per frame on the TRUE joint positions) into a recording meshcat window
   instead of a server: the placements become animation tracks;
 - the contact surface: a thin patch whose top face lies on the plane through ``plane_point``
-  with outward unit normal ``normal``, centred under the TCP path;
+  with outward unit normal ``normal``, centred under the TCP path; or, when the trajectory
+  records its workpieces (a MuJoCo run: ``workpiece_shape``, ``workpiece_center``,
+  ``workpiece_rotation``, ``workpiece_size``), each of them at its TRUE pose (a plane as that
+  patch, boxes, cylinders and spheres as solids), and the tool (``tool_shape``, ``tool_size``)
+  on the contact frame (``frame``);
 - the TCP path (a line, drawn over the surface so the few millimetres of penetration do not
   hide it);
 - the contact force on the tool, an arrow from the TCP along ``+normal`` (``f_c < 0`` when
-  pressing, so the force vector ``f_c * (-normal)`` points out of the surface), hidden out of
+  pressing, so the force vector ``f_c * (-normal)`` points out of the surface; along the
+  per-step ``normal_true`` when the trajectory has it, turning on curved parts), hidden out of
   contact, drawn over the arm so the fingers do not hide it. Its length per newton is chosen
   per page (:func:`arrow_scale`: the largest force reads about :data:`ARROW_MAX_M` long, at a
   round number of cm per N). A dark disc on the arrow's axis at ``|f_limit|`` marks the limit:
@@ -79,6 +84,7 @@ from robot_safety import assets
 from robot_safety.errors import ConfigError, InputError
 from robot_safety.fileio import write_text_atomic
 from robot_safety.robot import Arm, load_arm
+from robot_safety.workpiece import Box, Cylinder, Plane, Sphere, workpieces_from_arrays
 
 logger = logging.getLogger(__name__)
 
@@ -228,9 +234,12 @@ def validate_replay_trajectory(data: Mapping[str, Any], *,
         [m] and 0-d ``f_limit`` [N]. A missing ``margin`` is ``f_true - f_limit``, a missing
         ``f_limit`` is the median of ``f_true - margin``, a missing ``plane_point`` is the TCP
         at the first contact sample (or, without contact, 5 cm beyond the path's deepest point
-        along ``-normal``). The arm: string ``robot``, ``urdf``, tuples ``joint_names`` and
-        ``package_dirs`` (absent: the Panda of version 0.1's files), and the ``arm`` itself
-        (:class:`~robot_safety.robot.Arm`, rebuilt from them; ``nq`` = its joints).
+        along ``-normal``). Optional, else ``None``: ``workpieces`` (the recorded parts),
+        ``normal_true`` (N, 3) (the TRUE normal per step, unit), ``tool`` (shape, radius,
+        thickness); ``frame`` the contact frame's name (``""`` when not recorded). The arm:
+        string ``robot``, ``urdf``, tuples ``joint_names`` and ``package_dirs`` (absent: the
+        Panda of version 0.1's files), and the ``arm`` itself (:class:`~robot_safety.robot.Arm`,
+        rebuilt from them; ``nq`` = its joints).
 
     Raises:
         InputError: a key is missing, an array has the wrong shape, or a value is not finite.
@@ -294,7 +303,26 @@ def validate_replay_trajectory(data: Mapping[str, Any], *,
 
     if margin is None:  # pragma: no cover - both missing was rejected above
         raise InputError(f"{source}: needs 'margin' or 'f_limit'")
-    return {"arm": arm, "robot": np.array(arm.robot if not arm.urdf else ""),
+    workpieces = None
+    if "workpiece_shape" in data:
+        try:
+            workpieces = workpieces_from_arrays(data)
+        except ConfigError as exc:
+            raise InputError(f"{source}: {exc}") from None
+    normals = None
+    if data.get("normal_true") is not None:  # None: an already validated trajectory's
+        normals = _float_array(data["normal_true"], "normal_true", source)
+        _check_shape(normals, "normal_true", ("N", 3), source, n)
+        norms = np.linalg.norm(normals, axis=1)
+        normals = np.where(norms[:, None] > 1e-9, normals / np.maximum(norms, 1e-12)[:, None],
+                           normal)
+    tool = None
+    if "tool_shape" in data and "tool_size" in data:
+        size = _float_array(data["tool_size"], "tool_size", source).reshape(-1)
+        _check_shape(size, "tool_size", (2,), source, n)
+        tool = (_text(data, "tool_shape"), float(size[0]), float(size[1]))
+    return {"arm": arm, "workpieces": workpieces, "normal_true": normals, "tool": tool,
+            "frame": _text(data, "frame"), "robot": np.array(arm.robot if not arm.urdf else ""),
             "urdf": np.array(arm.urdf), "joint_names": np.array(arm.joint_names),
             "package_dirs": np.array(_package_dirs(data), dtype=str),
             "filter": _text(data, "filter"), "scenario": _text(data, "scenario"),
@@ -547,7 +575,12 @@ def _build_scene(trajs: dict[str, dict[str, Any]], fps: float) -> _Scene:
                 tracks["scale"] = scale.tolist()
             _animate(scene, node, fps, times, **tracks)
 
-        _add_surface(scene, f"{root}/surface", traj)
+        if traj.get("workpieces"):
+            _add_workpieces(scene, f"{root}/workpieces", traj)
+        else:
+            _add_surface(scene, f"{root}/surface", traj)
+        if traj.get("tool") and traj.get("frame") and arm.model.existFrame(traj["frame"]):
+            _add_tool(scene, f"{root}/tool", traj, idx, fps, times)
         _add_path(scene, f"{root}/tcp_path", traj["p_tcp"][idx])
         _add_force_arrow(scene, f"{root}/contact_force", traj, idx, fps, times)
         _add_label(scene, f"{root}/label", name, traj, camera_direction)
@@ -625,6 +658,59 @@ def _add_surface(scene: _Scene, node: str, traj: dict[str, np.ndarray]) -> None:
     scene.send(SetTransform(_homogeneous(rot, centre), _path(node)))
 
 
+def _add_workpieces(scene: _Scene, node: str, traj: dict[str, Any]) -> None:
+    """The recorded workpieces at their TRUE poses: a plane as a patch, the others as solids."""
+    color = 0xB9A88C
+    for i, w in enumerate(traj["workpieces"]):
+        path = f"{node}/{i}_{w.shape}"
+        if isinstance(w, Plane):
+            _add_surface(scene, path, {**traj, "normal": np.array(w.normal),
+                                       "plane_point": np.array(w.point)})
+            continue
+        if isinstance(w, Box):
+            geometry: Any = mg.Box([2.0 * h for h in w.half_sizes])
+            pose = _homogeneous(np.array(w.rotation), w.center)
+        elif isinstance(w, Cylinder):
+            geometry = mg.Cylinder(2.0 * w.half_length, radius=w.radius)
+            # three.js cylinders run along their y axis: turn y onto the part's axis
+            pose = _homogeneous(_frame_with_z(np.array(w.axis)) @ _Y_TO_Z, w.center)
+        elif isinstance(w, Sphere):
+            geometry, pose = mg.Sphere(w.radius), _translation(w.center)
+        else:  # pragma: no cover - workpieces_from_arrays gives these four
+            continue
+        scene.send(SetObject(geometry, mg.MeshPhongMaterial(color=color), _path(path)))
+        scene.send(SetTransform(pose, _path(path)))
+
+
+#: Rotation taking three.js's cylinder axis (y) onto z.
+_Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def _add_tool(scene: _Scene, node: str, traj: dict[str, Any], idx: np.ndarray, fps: float,
+              times: list[float]) -> None:
+    """The tool (a ball tip or a disc) on the contact frame, moving with it."""
+    shape, radius, thickness = traj["tool"]
+    arm = traj["arm"]
+    model, data = arm.model, arm.model.createData()
+    fid = model.getFrameId(traj["frame"])
+    positions, quats = [], []
+    for q in traj["q"][idx]:
+        pin.framesForwardKinematics(model, data, q)
+        oMf = data.oMf[fid]
+        positions.append(np.array(oMf.translation).tolist())
+        quats.append(pin.Quaternion(oMf.rotation).coeffs().tolist())
+    scene.send(SetTransform(_homogeneous(np.eye(3), positions[0]), _path(node)))
+    _animate(scene, node, fps, times, position=positions, quaternion=quats)
+    material = mg.MeshPhongMaterial(color=0xE07020)
+    if shape == "disc":
+        geometry: Any = mg.Cylinder(thickness, radius=radius)
+        local = _homogeneous(_Y_TO_Z, [0.0, 0.0, -0.5 * thickness])
+    else:
+        geometry, local = mg.Sphere(radius), _translation([0.0, 0.0, -radius])
+    scene.send(SetObject(geometry, material, _path(f"{node}/shape")))
+    scene.send(SetTransform(local, _path(f"{node}/shape")))
+
+
 def _add_path(scene: _Scene, node: str, p_tcp: np.ndarray) -> None:
     """TCP path as a line, drawn over the surface (the TCP is a few mm inside it in contact)."""
     points = np.ascontiguousarray(p_tcp.T, dtype=np.float32)
@@ -647,7 +733,14 @@ def _add_force_arrow(scene: _Scene, node: str, traj: dict[str, np.ndarray], idx:
     # Arrow frame: +y (three.js cylinder axis) along the outward normal.
     rot = _frame_with_z(traj["normal"])[:, [1, 2, 0]]
     scene.send(SetTransform(_homogeneous(rot, traj["p_tcp"][idx[0]]), _path(node)))
-    _animate(scene, node, fps, times, position=traj["p_tcp"][idx].tolist())
+    normals = traj.get("normal_true")
+    if normals is None:
+        _animate(scene, node, fps, times, position=traj["p_tcp"][idx].tolist())
+    else:  # the normal turns with the part: the arrow follows it
+        quats = [pin.Quaternion(_frame_with_z(nk)[:, [1, 2, 0]]).coeffs().tolist()
+                 for nk in normals[idx]]
+        _animate(scene, node, fps, times, position=traj["p_tcp"][idx].tolist(),
+                 quaternion=quats)
 
     shaft_scale = np.maximum(shaft, _TINY_SCALE)
     head_scale = np.maximum(head / _HEAD_LENGTH_M, _TINY_SCALE)

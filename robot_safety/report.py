@@ -23,7 +23,8 @@ from urllib.parse import quote
 
 from robot_safety import assets
 from robot_safety.fileio import write_text_atomic
-from robot_safety.metrics import best_filter, safety_status
+from robot_safety.metrics import best_filter, safety_status, status_label
+from robot_safety.plots import filter_styles
 
 log = logging.getLogger(__name__)
 
@@ -53,38 +54,52 @@ LEGEND = (
     "All metrics use the TRUE simulated contact force f_c, not the noisy measurement, over the "
     "reported (last) episode; forces are negative when pressing and the filter must keep "
     "f_c ≥ f_limit, i.e. margin = f_c − f_limit ≥ 0. "
+    "<b>status</b>: SAFE (no violation in any episode, the full horizon, contact made), "
+    "VIOLATED (in the reported episode), VIOLATED-IN-LEARNING (only in an earlier learning "
+    "episode), INCOMPLETE (the reported episode stopped early), DIVERGED (the state, a command "
+    "or a sensor became unusable), NO-CONTACT (the tool never pressed: the run tested "
+    "nothing); summary.json holds the same words in lower case. "
     "<b>violations</b>: control steps with f_c < f_limit. "
-    "<b>max violation</b>: the largest amount by which f_c went below f_limit [N] (0 if never). "
+    "<b>max violation</b>: the largest amount by which f_c went below f_limit [N] (0 if "
+    "never), in the reported episode and over every episode, learning ones included. "
     "<b>min margin</b>: the smallest margin over the episode [N]; negative means violated. "
     "<b>constrained mean margin</b>: the mean margin over the steps where the desired force f_d "
     "is beyond the limit (f_d < f_limit), i.e. how far from the limit the filter holds the "
     "force when the limit matters — smaller is less conservative, below 0 is unsafe; among the "
-    "filters with zero violations the smallest is highlighted. "
+    "safe filters the smallest is highlighted. "
     "<b>force RMSE</b>: RMS error of f_c against the best safe target max(f_d, f_limit) [N]. "
     "<b>infeasible</b>: steps where the filter's optimisation had no solution (in brackets: "
     "over all episodes, when different). "
     "<b>episodes</b>: episodes run; learning filters collect GP data in earlier episodes and "
     "report the last one. "
-    "<b>max violation, all episodes</b>: the same over every episode, learning ones included. "
+    "<b>fallback</b>: over every episode, the filter's switches into its fallback (events), "
+    "the steps the fallback acted and the largest violation while it acted [N]. "
+    "<b>bound miss rate</b> (certified filters): the fraction of windows of readings in "
+    "contact whose mean fell below the certified lower bound, in the reported episode and over "
+    "every episode. "
+    "<b>assumptions</b> (certified filters): how many of the guarantee's assumptions the "
+    "online checks found held, FAILED or could not check (details below the tables). "
     "<b>barrier</b>: what the filter's barrier is on: <i>model</i> (the paper's model force), "
     "<i>measured</i> (the sensed force) or <i>force_bound</i> (a learned high-probability lower "
-    "bound of the true force). "
+    "bound of the true force). <b>learning</b>: the filter's learning state at the end. "
     "<b>GP points</b>, <b>GP mean σ</b>, <b>β</b>: size of the GP data set, mean posterior "
     "standard deviation along the reported episode of what the GP learns — the barrier-rate "
     "residual [N/s] (model / measured barrier) or the force residual [N] (force bound) — and "
     "the multiplier β of σ in the filter's robust GP bound. "
+    "<b>adapted [k, b]</b>: the contact parameters the filter believes at the end. "
     "<b>torque-sat.</b> / <b>vel.-lim.</b> / <b>joint-lim.</b> (arm only): steps where the "
     "joint torques saturated, a joint velocity exceeded its limit or a joint sat on an end stop "
-    "of its range. Amber: a non-zero count of infeasible, saturated or "
-    "limited steps. "
-    "<b>filter / step time</b>: wall-clock time of the safety filter alone and of a whole "
-    "control step [µs], median and 99th percentile (machine dependent)."
+    "of its range; <b>sensor faults</b>: readings the fault monitor rejected. Amber: a non-zero "
+    "count of infeasible, fallback, saturated, limited or faulty steps, or a failed "
+    "assumption. "
+    "<b>timing</b>: wall-clock time of the safety filter alone and of a whole control step "
+    "[µs], median and 99th percentile (machine dependent)."
 )
 """The metric legend, as HTML (every piece of it is literal text written here)."""
 
 @dataclass(frozen=True)
 class Column:
-    """One column of the summary table (HTML and text).
+    """One column of a summary table (HTML and text).
 
     Attributes:
         key: dotted path into a filter's summary entry, e.g. ``"filter_time_us.median"``.
@@ -95,6 +110,7 @@ class Column:
         optional: shown only if at least one filter has the key.
         group: HTML heading spanning consecutive columns of the same group ("" for none).
         in_text: also shown by :func:`format_table`.
+        table: the table it is in (a key of :data:`TABLES`).
     """
 
     key: str
@@ -105,38 +121,79 @@ class Column:
     optional: bool = False
     group: str = ""
     in_text: bool = True
+    table: str = "safety"
 
+
+#: The report's tables, in order: key, heading, note under it. Each fits a 1400 px window.
+TABLES: tuple[tuple[str, str, str], ...] = (
+    ("safety", "Safety and tracking",
+     "Red rows: a violation (in the reported episode, or in a learning one); green: none; "
+     "amber: no contact or an incomplete horizon. Highlighted cell: the smallest constrained "
+     "mean margin among the safe filters. Infeasible in brackets: over all episodes."),
+    ("filter", "Filter, learning and plant", ""),
+    ("timing", "Timing", "Wall-clock time per control step on this machine (machine "
+                         "dependent; median and 99th percentile)."),
+)
 
 COLUMNS = (
     Column("violations", "violations", "steps", "viol", "d"),
-    Column("max_violation_N", "max violation", "N", "max_viol_N", ".3f"),
-    Column("max_violation_all_episodes_N", "max violation, all episodes", "N", "max_viol_all_N",
-           ".3f", optional=True),
+    Column("max_violation_N", "reported", "N", "max_viol_N", ".3f",
+           group="max violation"),
+    Column("max_violation_all_episodes_N", "all episodes", "N", "max_viol_all_N", ".3f",
+           optional=True, group="max violation"),
     Column("min_margin_N", "min margin", "N", "min_margin_N", ".3f"),
     Column("constrained_mean_margin_N", "constrained mean margin", "N", "constr_margin_N",
            ".3f"),
     Column("force_rmse_N", "force RMSE", "N", "rmse_N", ".3f"),
     Column("infeasible_steps", "infeasible", "steps", "infeas", "d"),
     Column("episodes", "episodes", "", "ep", "d"),
-    Column("barrier", "barrier", "", "barrier", "s", optional=True),
-    Column("gp_points", "GP points", "", "gp_pts", "d", optional=True),
-    Column("gp_sigma_mean", "GP mean σ", "", "gp_sigma", ".3f", optional=True),
-    Column("beta", "β", "", "beta", ".3g", optional=True),
-    Column("torque_saturated_steps", "torque-sat.", "steps", "tau_sat", "d", optional=True),
-    Column("velocity_limit_steps", "vel.-lim.", "steps", "vel_lim", "d", optional=True),
-    Column("position_limit_steps", "joint-lim.", "steps", "q_lim", "d", optional=True),
-    Column("filter_time_us.median", "median", "µs", "filter_us", ".1f", group="filter time"),
-    Column("filter_time_us.p99", "p99", "µs", "filter_p99", ".1f", group="filter time",
+    Column("fallback_events", "events", "", "fb_events", "d", optional=True, group="fallback"),
+    Column("fallback_steps", "steps", "", "fb_steps", "d", optional=True, group="fallback",
            in_text=False),
-    Column("step_time_us.median", "median", "µs", "step_us", ".1f", group="step time"),
+    Column("max_violation_in_fallback_N", "max violation", "N", "fb_max_viol_N", ".3f",
+           optional=True, group="fallback", in_text=False),
+    Column("bound_miss_rate", "reported", "", "bound_miss", ".3g", optional=True,
+           group="bound miss rate"),
+    Column("bound_miss_rate_all_episodes", "all episodes", "", "bound_miss_all", ".3g",
+           optional=True, group="bound miss rate", in_text=False),
+    Column("barrier", "barrier", "", "barrier", "s", optional=True, table="filter"),
+    Column("learning_status", "learning", "", "learning", "s", optional=True, table="filter",
+           in_text=False),
+    Column("assumptions", "assumptions", "", "assumptions", "s", optional=True,
+           table="filter"),
+    Column("gp_points", "points", "", "gp_pts", "d", optional=True, group="GP", table="filter"),
+    Column("gp_sigma_mean", "mean σ", "", "gp_sigma", ".3f", optional=True, group="GP",
+           table="filter"),
+    Column("beta", "β", "", "beta", ".3g", optional=True, group="GP", table="filter"),
+    Column("theta_hat_final", "adapted [k, b]", "N/m, N s/m", "theta_hat", ".4g",
+           optional=True, table="filter", in_text=False),
+    Column("torque_saturated_steps", "torque-sat.", "steps", "tau_sat", "d", optional=True,
+           group="arm", table="filter"),
+    Column("velocity_limit_steps", "vel.-lim.", "steps", "vel_lim", "d", optional=True,
+           group="arm", table="filter"),
+    Column("position_limit_steps", "joint-lim.", "steps", "q_lim", "d", optional=True,
+           group="arm", table="filter"),
+    Column("sensor_faults", "sensor faults", "", "sensor_faults", "d", optional=True,
+           table="filter", in_text=False),
+    Column("filter_time_us.median", "median", "µs", "filter_us", ".1f", group="filter",
+           table="timing"),
+    Column("filter_time_us.p99", "p99", "µs", "filter_p99", ".1f", group="filter",
+           table="timing", in_text=False),
+    Column("step_time_us.median", "median", "µs", "step_us", ".1f", group="whole step",
+           table="timing"),
+    Column("step_time_us.p99", "p99", "µs", "step_p99", ".1f", group="whole step",
+           table="timing", in_text=False),
 )
-"""The summary table's columns, in order."""
+"""The summary tables' columns, in order."""
 
 _WARN_KEYS = {
     "infeasible_steps": "infeasible_steps_all_episodes",
     "torque_saturated_steps": "torque_saturated_steps",
     "velocity_limit_steps": "velocity_limit_steps",
     "position_limit_steps": "position_limit_steps",
+    "fallback_events": "fallback_events",
+    "max_violation_in_fallback_N": "max_violation_in_fallback_N",
+    "sensor_faults": "sensor_faults",
 }
 """Summary cells shown in amber when their count (or the paired count) is non-zero."""
 
@@ -144,7 +201,8 @@ _LOG_LABELS = {
     "episode": "episode", "steps": "steps", "stop_reason": "stop reason",
     "violations": "violations", "infeasible_steps": "infeasible",
     "torque_saturated_steps": "torque-sat.", "velocity_limit_steps": "vel.-lim.",
-    "position_limit_steps": "joint-lim.",
+    "position_limit_steps": "joint-lim.", "fallback_events": "fallback events",
+    "fallback_steps": "fallback steps", "outcome": "outcome",
     "gp_points_added": "GP points added", "gp_sigma_mean": "σ after learning [N/s]",
     "gp_amplitude_1": "GP amplitude 1", "gp_amplitude_2": "GP amplitude 2",
 }
@@ -217,10 +275,28 @@ def _columns(filters: Mapping[str, Mapping[str, Any]]) -> list[Column]:
             if not c.optional or any(lookup(e, c.key) is not None for e in filters.values())]
 
 
-#: Plain-text status of each verdict of :func:`safety_status`.
-STATUS_TEXT = {"violating": "VIOLATED", "safe": "safe", "incomplete": "INCOMPLETE",
-               "learning-violation": "VIOLATED-IN-LEARNING", "diverged": "DIVERGED",
-               "no-contact": "NO-CONTACT"}
+#: How a table shows each assumption state of a certified filter (``held``: true, false, None).
+ASSUMPTION_STATES = {True: "held", False: "FAILED", None: "not checked"}
+
+
+def _assumptions(entry: Mapping[str, Any]) -> list[Mapping[str, Any]] | None:
+    """The certified filter's checked assumptions (``{name, held, detail, action}``), or None."""
+    items = entry.get("assumptions")
+    if not isinstance(items, list):
+        return None
+    return [a for a in items if isinstance(a, Mapping)]
+
+
+def assumptions_text(entry: Mapping[str, Any]) -> str:
+    """A filter's assumptions in a few words: ``"1 FAILED, 3 held, 1 not checked"``."""
+    items = _assumptions(entry)
+    if not items:
+        return MISSING
+    counts = {state: sum(1 for a in items if a.get("held") is state)
+              for state in ASSUMPTION_STATES}
+    return ", ".join(f"{n} {ASSUMPTION_STATES[state]}" for state, n in
+                     sorted(counts.items(), key=lambda kv: (kv[0] is not False, kv[0] is None))
+                     if n)
 
 
 def _infeasible_text(entry: Mapping[str, Any]) -> str:
@@ -235,49 +311,71 @@ def _infeasible_text(entry: Mapping[str, Any]) -> str:
 def _cell_text(entry: Mapping[str, Any], col: Column) -> str:
     if col.key == "infeasible_steps":
         return _infeasible_text(entry)
+    if col.key == "assumptions":
+        return assumptions_text(entry)
     return format_value(lookup(entry, col.key), col.fmt)
 
 
-def format_table(summary: Mapping[str, Any]) -> str:
-    """The summary as an aligned plain-text table, one line per filter under a header.
+def _warn(entry: Mapping[str, Any], col: Column) -> bool:
+    """Whether the cell is amber: a non-zero count of trouble, or a failed assumption."""
+    if col.key == "assumptions":
+        return any(a.get("held") is False for a in _assumptions(entry) or [])
+    return col.key in _WARN_KEYS and bool(_number(entry.get(col.key))
+                                           or _number(entry.get(_WARN_KEYS[col.key])))
 
-    The first line is the header (``summary.json`` key names, shortened), the second a rule,
-    then one line per filter, in the summary's order. The ``status`` column reads ``VIOLATED``
-    for a filter with violations and ``safe`` otherwise; ``*`` marks the least conservative
-    safe filter (see :func:`best_filter`), explained by a last footnote line that is present
-    only then. Infeasible steps over all episodes follow in brackets when they differ from the
-    reported episode's. Columns are those of the HTML report without the filter-time p99;
-    optional ones (GP, arm) only when some filter has them.
+
+def format_table(summary: Mapping[str, Any]) -> str:
+    """The summary as aligned plain-text tables, one line per filter under a header.
+
+    The first table is safety and tracking: its first line is the header (``summary.json`` key
+    names, shortened), the second a rule, then one line per filter, in the summary's order.
+    The ``status`` column is the filter's verdict upper-case (:func:`status_label`: ``SAFE``,
+    ``VIOLATED``, ``VIOLATED-IN-LEARNING``, ...); ``*`` marks the least conservative safe filter
+    (see :func:`best_filter`), explained by a footnote line that is present only then.
+    Infeasible steps over all episodes follow in brackets when they differ from the reported
+    episode's. After a blank line a second table has the filter, plant and timing columns.
+    Columns are those of the HTML report marked ``in_text``; optional ones (fallback,
+    certified, GP, arm) only when some filter has them.
 
     Args:
         summary: the ``summary.json`` dict (missing keys and ``None`` are shown as "—").
 
     Returns:
-        The table, without a trailing newline.
+        The tables, without a trailing newline.
     """
     filters = _filters(summary)
     cols = [c for c in _columns(filters) if c.in_text]
-    best = best_filter(_filters(summary))
-    header = ["filter", "status", *(c.text for c in cols)]
+    safety = [c for c in cols if c.table == "safety"]
+    rest = [c for c in cols if c.table != "safety"]
+    best = best_filter(filters)
     rows = []
     for name, entry in filters.items():
-        status = STATUS_TEXT.get(safety_status(entry), MISSING)
+        status = status_label(safety_status(entry))
         if name == best:
             status += " *"
-        rows.append([name, status, *(_cell_text(entry, c) for c in cols)])
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-
-    def line(cells: list[str]) -> str:
-        parts = [cells[0].ljust(widths[0]), cells[1].ljust(widths[1])]
-        parts += [c.rjust(w) for c, w in zip(cells[2:], widths[2:], strict=True)]
-        return "  ".join(parts).rstrip()
-
-    lines = [line(header), "  ".join("-" * w for w in widths)]
-    lines += [line(r) for r in rows]
+        rows.append([name, status, *(_cell_text(entry, c) for c in safety)])
+    lines = _text_table(["filter", "status", *(c.text for c in safety)], rows, left=2)
     if best is not None:
         lines.append("* least conservative safe filter: smallest constr_margin_N with viol 0 over "
                      "the full horizon")
+    if rest and filters:
+        lines.append("")
+        lines += _text_table(["filter", *(c.text for c in rest)],
+                             [[name, *(_cell_text(e, c) for c in rest)]
+                              for name, e in filters.items()], left=1)
     return "\n".join(lines)
+
+
+def _text_table(header: list[str], rows: list[list[str]], left: int) -> list[str]:
+    """Aligned lines: the header, a rule, the rows; the first ``left`` columns left-aligned."""
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+
+    def line(cells: list[str]) -> str:
+        parts = [c.ljust(w) for c, w in zip(cells[:left], widths[:left], strict=True)]
+        parts += [c.rjust(w) for c, w in zip(cells[left:], widths[left:], strict=True)]
+        return "  ".join(parts).rstrip()
+
+    return [line(header), "  ".join("-" * w for w in widths), *(line(r) for r in rows)]
 
 
 def _href(*parts: str) -> str:
@@ -333,8 +431,8 @@ def _verdict(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str, Any]
     for n, e in filters.items():
         by_status.setdefault(safety_status(e), []).append(n)
     bad, unknown, short, learned, broken, idle = (
-        by_status.get(k, []) for k in ("violating", "unknown", "incomplete",
-                                       "learning-violation", "diverged", "no-contact"))
+        by_status.get(k, []) for k in ("violated", "unknown", "incomplete",
+                                       "violated-in-learning", "diverged", "no-contact"))
     safe = len(by_status.get("safe", []))
     parts = [_part(strong=f"{safe} of {len(filters)}",
                    text=" filters kept f_c ≥ f_limit at every step")]
@@ -358,6 +456,20 @@ def _verdict(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str, Any]
                            "(learning did not finish): ", items=[(n, "") for n in short]))
     if unknown:
         parts.append(_part("no violation count: " + ", ".join(unknown)))
+    fell_back = [n for n, e in filters.items() if (_number(e.get("fallback_events")) or 0) > 0]
+    if fell_back:
+        parts.append(_part("the fallback acted: ", items=[
+            (n, f"{format_value(filters[n].get('fallback_events'), 'd')} events, "
+                f"{format_value(filters[n].get('fallback_steps'), 'd')} steps, largest "
+                f"violation meanwhile "
+                f"{format_value(filters[n].get('max_violation_in_fallback_N'), '.3f')} N")
+            for n in fell_back]))
+    failed = [(n, [str(a.get("name")) for a in _assumptions(e) or [] if a.get("held") is False])
+              for n, e in filters.items()]
+    failed = [(n, names) for n, names in failed if names]
+    if failed:
+        parts.append(_part("an assumption of the certificate FAILED: ", items=[
+            (n, ", ".join(names)) for n, names in failed]))
     if summary.get("interrupted"):
         parts.insert(0, _part(strong="INTERRUPTED", text=": the run was stopped before it "
                               "finished; only the filters below ran to the end"))
@@ -377,8 +489,8 @@ def _head(cols: list[Column]) -> tuple[list[dict[str, Any]], list[dict[str, Any]
     while i < len(cols):
         c = cols[i]
         if not c.group:
-            top.append({"label": c.label, "unit": c.unit, "css": "", "rowspan": 2,
-                        "colspan": 0})
+            top.append({"label": c.label, "unit": c.unit, "css": "text" if c.fmt == "s" else "",
+                        "rowspan": 2, "colspan": 0})
             i += 1
             continue
         n = 1
@@ -391,32 +503,68 @@ def _head(cols: list[Column]) -> tuple[list[dict[str, Any]], list[dict[str, Any]
     return top, sub
 
 
-_BADGES = {"violating": ("bad", "violated"), "learning-violation": ("bad", "violated while "
-                                                                         "learning"),
-           "diverged": ("bad", "diverged"), "no-contact": ("inc", "no contact"),
-           "safe": ("ok", "safe"), "incomplete": ("inc", "incomplete")}
+#: Badge style of each verdict (the badge's text is the verdict, :func:`status_label`).
+_BADGES = {"violated": "bad", "violated-in-learning": "bad", "diverged": "bad",
+           "no-contact": "inc", "safe": "ok", "incomplete": "inc"}
 
 
-def _rows(summary: Mapping[str, Any], filters: Mapping[str, Mapping[str, Any]],
-          cols: list[Column]) -> list[dict[str, Any]]:
+def _rows(filters: Mapping[str, Mapping[str, Any]], cols: list[Column], *,
+          badges: bool) -> list[dict[str, Any]]:
+    """One table's rows: per filter its classes (verdict, best), badges and cells."""
     best = best_filter(filters)
+    styles = filter_styles(list(filters))
     rows = []
     for name, entry in filters.items():
         status = safety_status(entry)
-        badges = [_BADGES[status]] if status in _BADGES else []
-        if name == best:
-            badges.append(("best", "least conservative"))
+        style = styles[name]
+        marks: list[tuple[str, str]] = []
+        if badges and status in _BADGES:
+            marks.append((_BADGES[status], status_label(status)))
+        if badges and name == best:
+            marks.append(("best", "least conservative"))
         cells = []
         for c in cols:
-            css = {"violations": "viol", "constrained_mean_margin_N": "constrained"}.get(c.key, "")
-            if c.key in _WARN_KEYS and (_number(entry.get(c.key)) or _number(
-                    entry.get(_WARN_KEYS[c.key]))):
+            css = {"violations": "viol", "constrained_mean_margin_N": "constrained",
+                   "barrier": "text", "learning_status": "text",
+                   "assumptions": "text"}.get(c.key, "")
+            if _warn(entry, c):
                 css = "warn"
             cells.append((css, _cell_text(entry, c)))
-        rows.append({"name": name, "classes": " ".join([status] + (["best"] if name == best
-                                                                     else [])),
-                     "badges": badges, "cells": cells})
+        classes = [status] + (["best"] if name == best else []) if badges else ["plain"]
+        rows.append({"name": name, "classes": " ".join(classes), "badges": marks,
+                     "cells": cells, "swatch": {"color": style.color, "width": style.width,
+                                                "dashes": style.svg_dasharray()}})
     return rows
+
+
+def _tables(filters: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The report's tables (:data:`TABLES`) that have a column to show."""
+    cols = _columns(filters)
+    out = []
+    for key, heading, note in TABLES:
+        mine = [c for c in cols if c.table == key]
+        if not mine or not filters:
+            continue
+        top, sub = _head(mine)
+        out.append({"key": key, "heading": heading, "note": note, "head_top": top,
+                    "head_sub": sub, "rows": _rows(filters, mine, badges=key == "safety")})
+    return out
+
+
+def _assumption_blocks(filters: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Per certified filter, its assumptions: state (held, FAILED, not checked) and details."""
+    css = {True: "ok", False: "bad", None: "inc"}
+    blocks = []
+    for name, entry in filters.items():
+        items = _assumptions(entry)
+        if not items:
+            continue
+        held = [a.get("held") if a.get("held") in (True, False) else None for a in items]
+        blocks.append({"name": name, "summary": assumptions_text(entry), "rows": [
+            {"css": css[h], "state": ASSUMPTION_STATES[h], "name": format_value(a.get("name")),
+             "detail": format_value(a.get("detail")), "action": format_value(a.get("action"))}
+            for a, h in zip(items, held, strict=True)]})
+    return blocks
 
 
 def _is_learning(entry: Mapping[str, Any]) -> bool:
@@ -491,16 +639,14 @@ def render_report(summary: Mapping[str, Any], out_dir: Path) -> str:
     """
     out_dir = Path(out_dir)
     filters = _filters(summary)
-    cols = _columns(filters)
-    head_top, head_sub = _head(cols)
     return assets.template("report.html.j2").render(
         title=f"robot_safety report: {format_value(summary.get('scenario'))}",
         css=assets.asset("report.css"),
         kind="comparison" if len(filters) > 1 else "run",
         scenario=format_value(summary.get("scenario")), n_filters=len(filters),
         meta=_meta(summary, filters), verdict=_verdict(summary, filters) if filters else [],
-        head_top=head_top, head_sub=head_sub, rows=_rows(summary, filters, cols),
-        legend=LEGEND, figures=_figures(out_dir, filters),
+        tables=_tables(filters), assumptions=_assumption_blocks(filters), legend=LEGEND,
+        figures=_figures(out_dir, filters),
         plots_heading="Compare plots" if len(filters) > 1 else "Plots",
         logs=_logs(filters), files=_files(out_dir, filters) if filters else [],
         compare_replay=_href("replay.html") if (out_dir / "replay.html").is_file() else "",

@@ -40,6 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from robot_safety.errors import ConfigError, did_you_mean
+from robot_safety.registry import ROBOTS
 
 log = logging.getLogger(__name__)
 
@@ -71,13 +72,12 @@ class RobotSpec:
     frame_placement: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-#: The robots a scenario can name by ``arm.robot`` (see :func:`register_robot`).
-ROBOTS: dict[str, RobotSpec] = {}
-
-
 def register_robot(spec: RobotSpec) -> RobotSpec:
-    """Add ``spec`` to :data:`ROBOTS` (replacing a spec of the same name) and return it."""
-    ROBOTS[spec.name] = spec
+    """Add ``spec`` to :data:`ROBOTS` (replacing a spec of the same name) and return it.
+
+    :data:`ROBOTS` is :data:`robot_safety.registry.ROBOTS`: ``ROBOTS[name]`` is the spec.
+    """
+    ROBOTS.register(spec.name, spec, description=spec.description)
     return spec
 
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.metadata
 import logging
+import math
 import platform
 import re
 import signal
@@ -21,7 +21,7 @@ from robot_safety.fileio import claim_out_dir, locked_out_dir
 from robot_safety.filters import FILTERS, make_filter
 from robot_safety.metrics import FilterSummary, best_filter, force_noise_std, summarize
 from robot_safety.output import trajectory_arrays, write_json, write_trajectory
-from robot_safety.plants import make_plant
+from robot_safety.plants import make_plant, plant_class
 from robot_safety.plots import plot_force, plot_gp, plot_margin
 from robot_safety.report import write_report
 from robot_safety.sim import RunResult, run_filter
@@ -94,7 +94,7 @@ def run_record(cfg: ScenarioConfig, overrides: list[str] | None = None,
     versions = {"robot_safety": __version__,
                 **library_versions(("numpy", "scipy", "pin", "proxsuite", "clarabel", "cvxpy",
                                     "meshcat"))}
-    return {"config": dataclasses.asdict(cfg), "overrides": list(overrides or []),
+    return {"config": cfg.to_dict(), "overrides": list(overrides or []),
             "command": list(command) if command is not None else None,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "versions": versions,
             "git_commit": _git_commit(), "platform": platform.platform(),
@@ -142,6 +142,8 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
     """
     seed = cfg.seed if seed is None else seed
     validate_scenario(cfg, filters)
+    if progress is not None:  # every line then says the time left for the whole command
+        progress = RunEta(cfg, filters, min(jobs, len(filters)), progress)
     with locked_out_dir(out_dir):
         check_out_dir(out_dir, force, kind="run" if len(filters) == 1 else "compare",
                       command=command, protected=() if config_path is None else (config_path,))
@@ -171,7 +173,7 @@ def _filter_outputs(cfg: ScenarioConfig, name: str, seed: int, out_dir: Path, on
     if "beta" in entry:
         plot_gp(one, {name: float(entry["beta"])}, fdir / "gp_posterior.png",
                 f"{cfg.scenario}: {name}")
-    if one_replay and cfg.plant == "arm" and cfg.replay.enabled:
+    if one_replay and plant_class(cfg.plant).arm_joints and cfg.replay.enabled:
         from robot_safety.replay import write_replay
 
         write_replay({name: arrays}, fdir / "replay.html", fps=cfg.replay.fps,
@@ -203,15 +205,118 @@ def _queue_progress(line: str) -> None:
         _WORKER_QUEUE.put(line)
 
 
-def _cost_order(cfg: ScenarioConfig, filters: list[str]) -> list[str]:
-    """``filters`` with the learning ones (several episodes each) first: they start first."""
-    def learns(name: str) -> bool:
-        try:
-            return bool(make_filter(name, cfg, 1.0).learns)
-        except Exception:  # only an ordering hint
-            return False
+def _learns(cfg: ScenarioConfig, name: str) -> bool:
+    """Whether filter ``name`` learns over several episodes (its entry's capability)."""
+    return name in FILTERS.names("learns")
 
-    return sorted(filters, key=lambda n: (not learns(n), filters.index(n)))
+
+def _cost_order(filters: list[str]) -> list[str]:
+    """``filters`` with the learning ones (several episodes each) first: they start first."""
+    learning = set(FILTERS.names("learns"))  # the entries' capability: nothing is built
+    return sorted(filters, key=lambda n: (n not in learning, filters.index(n)))
+
+
+def format_duration(seconds: float) -> str:
+    """A time left, to the precision a reader needs: ``"<1 s"``, ``"42 s"``, ``"3 min 05 s"``."""
+    if not math.isfinite(seconds):
+        return "?"
+    s = round(max(seconds, 0.0))
+    if s < 1:
+        return "<1 s"
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+#: A step line of :func:`robot_safety.loop.step_progress` (what :class:`RunEta` reads).
+STEP_LINE = re.compile(r"^(?P<name>[^:]+): episode (?P<episode>\d+), step (?P<step>\d+)/"
+                       r"(?P<steps>\d+), (?P<rate>[\d,.]+|inf) steps/s")
+
+
+class RunEta:
+    """Progress lines with the time left for the whole run or compare appended.
+
+    Reads each filter's step lines (:data:`STEP_LINE`): its episode, its step and its step
+    rate. A filter that learns runs from ``learning.min_episodes`` to ``learning.max_episodes``
+    episodes (it stops when its learning converges), so the time left is a range, from the
+    fewest episodes to the most; a filter that does not learn runs one. A filter not started
+    yet is estimated at the mean rate of those running; with ``jobs`` processes the filters
+    share them (the time left is at least the longest running filter's).
+
+    Args:
+        cfg: the scenario (horizon, learning caps).
+        filters: the filters of the run.
+        jobs: processes running the filters.
+        progress: where the lines go.
+    """
+
+    def __init__(self, cfg: ScenarioConfig, filters: list[str], jobs: int,
+                 progress: ProgressFn) -> None:
+        self.progress, self.jobs = progress, max(1, jobs)
+        self.kind = "compare" if len(filters) > 1 else "run"
+        lc = cfg.learning
+        self.caps = {n: ((lc.min_episodes, lc.max_episodes) if _learns(cfg, n) else (1, 1))
+                     for n in filters}
+        self.n_steps = int(cfg.sim.n_steps)
+        self.at: dict[str, tuple[int, int]] = {}  # name -> (episode, step) of its last line
+        self.rate: dict[str, float] = {}  # name -> steps/s
+        self.last_line: dict[str, float] = {}  # name -> when its last step line came [s]
+        self.after: list[float] = []  # from a filter's last step to its outputs written [s]
+        self.done: set[str] = set()
+
+    def finish(self, name: str) -> None:
+        """Filter ``name`` has finished (its outputs are written)."""
+        self.done.add(name)
+        if name in self.last_line:  # what its plots and files took: the others take as long
+            self.after.append(time.monotonic() - self.last_line[name])
+
+    def left(self) -> tuple[float, float] | None:
+        """The fewest and the most seconds left, or None before any rate is known."""
+        if not self.rate:
+            return None
+        mean_rate = sum(self.rate.values()) / len(self.rate)
+        after = sum(self.after) / len(self.after) if self.after else 0.0
+        bounds = []
+        for cap in (0, 1):  # the fewest episodes, then the most
+            times = {}
+            for name, caps in self.caps.items():
+                if name in self.done:
+                    continue
+                episode, step = self.at.get(name, (1, 0))
+                total = max(caps[cap], episode) * self.n_steps
+                times[name] = after + (total - ((episode - 1) * self.n_steps + step)) / \
+                    self.rate.get(name, mean_rate)
+            running = [t for n, t in times.items() if n in self.at]
+            bounds.append(max(max(running, default=0.0), sum(times.values()) / self.jobs))
+        return bounds[0], bounds[1]
+
+    def suffix(self) -> str:
+        """``"; compare 2/6 done, ~40 s to 1 min 15 s left"`` (empty before a rate is known)."""
+        left = self.left()
+        if left is None:
+            return ""
+        lo, hi = (format_duration(t) for t in left)
+        when = hi if lo == hi else f"{lo} to {hi}"
+        done = f" {len(self.done)}/{len(self.caps)} done," if self.kind == "compare" else ""
+        return f"; {self.kind}{done} {'' if when.startswith('<') else '~'}{when} left"
+
+    def __call__(self, line: str) -> None:
+        """Pass ``line`` on, with the time left when it is a step line or a filter's end."""
+        found = STEP_LINE.match(line)
+        if found is not None and found["name"] in self.caps:
+            name = found["name"]
+            self.at[name] = (int(found["episode"]), int(found["step"]))
+            self.last_line[name] = time.monotonic()
+            rate = float(found["rate"].replace(",", ""))
+            if math.isfinite(rate) and rate > 0:
+                self.rate[name] = rate
+            self.progress(line + self.suffix())
+        elif line.split(":", 1)[0] in self.done:  # a filter's result line
+            self.progress(line + self.suffix())
+        else:
+            self.progress(line)
 
 
 def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
@@ -224,7 +329,7 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
         "barrier": cfg.filter.barrier, "gp_data": cfg.gp.data, "version": __version__,
         "record": record, "filters": {},
     }
-    if cfg.plant == "arm":
+    if plant_class(cfg.plant).arm_joints:
         summary["robot"] = cfg.arm.urdf or cfg.arm.robot
     record["jobs"] = workers.jobs if workers.active else 1
     done: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
@@ -238,6 +343,8 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
         # in the requested order, whatever order the jobs finish in
         summary["filters"] = {n: done[n][0] for n in filters if n in done}
         write_json(out_dir / "summary.json", summary)
+        if isinstance(progress, RunEta):
+            progress.finish(name)
         if progress:
             progress(f"{name}: violations {entry['violations']}, min margin "
                      f"{entry['min_margin_N']:.3f} N, episodes {entry['episodes']}")
@@ -254,7 +361,8 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
         trajs = {n: done[n][1] for n in filters}
         betas = {n: float(done[n][0]["beta"]) for n in filters if "beta" in done[n][0]}
         if len(trajs) > 1:
-            compare_replay = write_replays and cfg.plant == "arm" and cfg.replay.enabled
+            compare_replay = (write_replays and plant_class(cfg.plant).arm_joints
+                              and cfg.replay.enabled)
             if compare_replay:  # in a worker when there are some: it builds while plots draw
                 from robot_safety.replay import write_replay
 
@@ -358,7 +466,7 @@ class _Workers:
         """
         import concurrent.futures as cf
 
-        order = _cost_order(cfg, filters)
+        order = _cost_order(filters)
         if self.progress:
             self.progress(f"{len(filters)} filters in {self.jobs} processes, started in the "
                           f"order {', '.join(order)}")

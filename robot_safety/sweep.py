@@ -49,6 +49,7 @@ from robot_safety.fileio import (
     write_marker,
     write_text_atomic,
 )
+from robot_safety.sweep_rows import truthy, violated
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +58,32 @@ LEAD_COLUMNS: tuple[str, ...] = ("run", "filter", "seed")
 RESULT_COLUMNS: tuple[str, ...] = (
     "completed", "diverged", "episodes", "violations", "violations_all_episodes",
     "max_violation_all_episodes_N", "constrained_mean_margin_N", "infeasible_steps",
-    "infeasible_steps_all_episodes", "status", "time_s")
+    "infeasible_steps_all_episodes", "status", "time_s", "node", "fallback_steps",
+    "bound_miss_rate")
+#: The last of :data:`RESULT_COLUMNS`, added after robot_safety 0.1.0: a ``runs.csv`` that
+#: lacks some of them (a trailing run of them) is read (its rows' missing fields empty) and
+#: resumed in its own columns. ``fallback_steps``: steps the safety layer's fallback acted, over
+#: every episode; ``bound_miss_rate``: a certified filter's measured bound coverage miss rate
+#: over every episode (empty for the others).
+LATER_COLUMNS: tuple[str, ...] = ("node", "fallback_steps", "bound_miss_rate")
+
+
+def _earlier_header(header: list[str] | None, columns: list[str]) -> bool:
+    """``header`` is ``columns`` less a trailing run of :data:`LATER_COLUMNS`."""
+    if header is None:
+        return False
+    later = len(LATER_COLUMNS)
+    return any(header == columns[:len(columns) - j] for j in range(1, later + 1))
+
+
+def study_columns(study: Study) -> list[str]:
+    """The ``runs.csv`` columns of ``study``."""
+    return [*LEAD_COLUMNS, *(k for k, _ in study.vary), *RESULT_COLUMNS]
+
+
+def node_name() -> str:
+    """Which machine runs this: the host name (a Ray task's own node's, from inside it)."""
+    return socket.gethostname() or "unknown"
 
 _DIST = re.compile(r"^\s*(uniform|loguniform|normal|choice)\s*\((.*)\)\s*$")
 
@@ -197,8 +223,18 @@ def run_config(study: Study, values: dict[str, float]) -> ScenarioConfig:
 def _get(cfg: Any, path: str) -> Any:
     node = cfg
     for part in path.split("."):
-        node = getattr(node, part)
+        node = _child(node, part)
     return node
+
+
+_NONE: Any = object()
+
+
+def _child(node: Any, part: str) -> Any:
+    """``node.part``, a registered section of a scenario by its name included (or ``_NONE``)."""
+    if isinstance(node, ScenarioConfig) and part in node.extensions:
+        return node.extensions[part]
+    return getattr(node, part, _NONE)
 
 
 @lru_cache(maxsize=256)
@@ -208,9 +244,9 @@ def _key_type(config: str, key: str) -> type | None:
     path = m.group(1) if m else key
     node: Any = load_config(config)
     for part in path.split("."):
-        if not hasattr(node, part):
+        node = _child(node, part)
+        if node is _NONE:
             return None
-        node = getattr(node, part)
     if m:
         if not isinstance(node, list) or int(m.group(2)) >= len(node):
             return None
@@ -292,7 +328,8 @@ def run_one(study: Study, index: int, filter_name: str) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     values, noise_seed = sample_run(study, index)
-    row: dict[str, Any] = {"run": index, "filter": filter_name, "seed": noise_seed, **values}
+    row: dict[str, Any] = {"run": index, "filter": filter_name, "seed": noise_seed, **values,
+                           "node": node_name()}
     try:
         cfg = run_config(study, values)
         run = run_filter(cfg, filter_name, seed=noise_seed)
@@ -302,7 +339,8 @@ def run_one(study: Study, index: int, filter_name: str) -> dict[str, Any]:
                    violations_all_episodes=0, max_violation_all_episodes_N=0.0,
                    constrained_mean_margin_N=math.nan, infeasible_steps=0,
                    infeasible_steps_all_episodes=0, status="invalid",
-                   time_s=round(time.perf_counter() - t0, 3))
+                   time_s=round(time.perf_counter() - t0, 3), fallback_steps=0,
+                   bound_miss_rate="")
         return row
     s = summarize(run, cfg.f_limit, force_noise_std(cfg))
     row.update(completed=s.completed, diverged=s.diverged, episodes=s.episodes,
@@ -311,7 +349,9 @@ def run_one(study: Study, index: int, filter_name: str) -> dict[str, Any]:
                constrained_mean_margin_N=s.constrained_mean_margin_N,
                infeasible_steps=s.infeasible_steps,
                infeasible_steps_all_episodes=s.infeasible_steps_all_episodes, status=s.status,
-               time_s=round(time.perf_counter() - t0, 3))
+               time_s=round(time.perf_counter() - t0, 3), fallback_steps=s.fallback_steps,
+               bound_miss_rate=("" if s.bound_miss_rate_all_episodes is None
+                                else round(s.bound_miss_rate_all_episodes, 6)))
     return row
 
 
@@ -328,11 +368,6 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     lo = 0.0 if k == 0 else float(beta.ppf(a / 2.0, k, n - k + 1))
     hi = 1.0 if k == n else float(beta.ppf(1.0 - a / 2.0, k + 1, n - k))
     return lo, hi
-
-
-def violated(row: Mapping[str, Any]) -> bool:
-    """A run violates if the TRUE force passed the limit in any episode (learning included)."""
-    return int(row["violations_all_episodes"]) > 0
 
 
 #: Statuses of a run that tested nothing: the tool never pressed, the sampled scenario was
@@ -396,6 +431,8 @@ def _block(mine: Sequence[dict[str, Any]]) -> dict[str, Any]:
     maxv = np.array([float(r["max_violation_all_episodes_N"]) for r in valid])
     cmm = np.array([float(r["constrained_mean_margin_N"]) for r in valid])
     cmm = cmm[np.isfinite(cmm)]
+    misses = np.array([float(r["bound_miss_rate"]) for r in valid
+                       if r.get("bound_miss_rate", "") != ""])
 
     def q(values: np.ndarray) -> dict[str, float | None]:
         if not values.size:
@@ -412,12 +449,11 @@ def _block(mine: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "no_contact_runs": sum(r.get("status") == "no-contact" for r in mine),
         "max_violation_all_episodes_N": q(maxv),
         "constrained_mean_margin_N": q(cmm),
+        # the safety layer's fallback: the runs it acted in (rows that record it)
+        "fallback_runs": sum(int(r["fallback_steps"]) > 0 for r in valid
+                             if r.get("fallback_steps", "") != ""),
+        "bound_miss_rate": q(misses),
     }
-
-
-def truthy(value: Any) -> bool:
-    """A ``runs.csv`` boolean (``True``/``False`` as written, or a bool)."""
-    return value is True or str(value).lower() in ("true", "1")
 
 
 # ------------------------------------------------------------------------------ files
@@ -431,7 +467,7 @@ _BOOL_COLUMNS = ("completed", "diverged")
 
 def _row_problem(row: dict[str, Any], study: Study) -> str | None:
     """What makes a ``runs.csv`` row of ``study`` unusable, or None."""
-    from robot_safety.metrics import VERDICTS
+    from robot_safety.metrics import verdict_name
 
     for col in _INT_COLUMNS:
         try:
@@ -447,10 +483,23 @@ def _row_problem(row: dict[str, Any], study: Study) -> str | None:
     for col in _BOOL_COLUMNS:
         if row[col] not in ("True", "False"):
             return f"{col} = {row[col]!r:.40} is not True or False"
+    if row.get("fallback_steps", "") != "":
+        try:
+            if int(row["fallback_steps"]) < 0:
+                return f"fallback_steps = {row['fallback_steps']!r:.40} is negative"
+        except ValueError:
+            return f"fallback_steps = {row['fallback_steps']!r:.40} is not an integer"
+    if row.get("bound_miss_rate", "") != "":
+        try:
+            rate = float(row["bound_miss_rate"])
+        except ValueError:
+            rate = math.nan
+        if not 0.0 <= rate <= 1.0:
+            return f"bound_miss_rate = {row['bound_miss_rate']!r:.40} is not in [0, 1]"
     if row["filter"] not in study.filters:
         return (f"filter = {row['filter']!r:.40} is not one of the study's "
                 f"({', '.join(study.filters)})")
-    if row["status"] not in (*VERDICTS, "invalid"):
+    if row["status"] != "invalid" and verdict_name(row["status"]) is None:
         return f"status = {row['status']!r:.40} is not a verdict"
     return None
 
@@ -492,8 +541,9 @@ def read_rows(path: Path, study: Study | None = None, *, repair: bool = False,
     header = next(_csv_lines(reader, path), None)
     if header is None:
         return []
-    columns = ([*LEAD_COLUMNS, *(k for k, _ in study.vary), *RESULT_COLUMNS]
-               if study is not None else header)
+    columns = study_columns(study) if study is not None else header
+    if study is not None and _earlier_header(header, columns):
+        columns = header  # an earlier version's file: its rows lack the later columns
     if study is not None and header != columns:
         raise InputError(f"{shown(path)} line 1: the columns differ from this study's "
                          f"({', '.join(columns[:4])}, ...); it is not this study's runs.csv "
@@ -509,6 +559,8 @@ def read_rows(path: Path, study: Study | None = None, *, repair: bool = False,
             raise InputError(f"{shown(path)} line {lineno}: {len(fields)} fields, the header "
                              f"has {len(header)}; fix or delete that line")
         row = dict(zip(header, fields, strict=True))
+        for col in LATER_COLUMNS:
+            row.setdefault(col, "")
         if study is None:
             if row.get("time_s") in (None, ""):
                 continue
@@ -603,7 +655,7 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None, address: s
         rows = read_rows(csv_path, study, repair=True, notice=progress or log.warning)
         done = {(int(r["run"]), r["filter"]) for r in rows}
         todo = [(i, f) for i in range(study.runs) for f in study.filters if (i, f) not in done]
-        columns = [*LEAD_COLUMNS, *(k for k, _ in study.vary), *RESULT_COLUMNS]
+        columns = _file_columns(csv_path, study)
         if todo:
             _execute(study, todo, csv_path, columns, rows, workers, address, progress, on_row)
         rows = read_rows(csv_path, study)
@@ -613,6 +665,21 @@ def run_sweep(study: Study, out: Path, *, workers: int | None = None, address: s
 
         write_sweep_report(summary, rows, out)
     return summary
+
+
+def _file_columns(path: Path, study: Study) -> list[str]:
+    """The columns new rows of ``study`` are appended in: the file's own, if it has a header.
+
+    A file of an earlier version lacks :data:`LATER_COLUMNS`; its new rows leave them out,
+    so that every line of the file keeps its header's fields.
+    """
+    columns = study_columns(study)
+    if path.is_file():
+        with path.open(newline="", encoding="utf-8") as fh:
+            header = next(csv.reader(fh), None)
+        if _earlier_header(header, columns):
+            return header
+    return columns
 
 
 #: Seconds an ``--address`` may take to answer before the sweep gives up on it.
@@ -809,6 +876,28 @@ def _init_ray(ray: Any, address: str | None, workers: int | None, keep_handler: 
             utils.set_sigterm_handler = install  # type: ignore[union-attr]
 
 
+def sweep_progress(done: int, todo: int, before: int, violating: int, elapsed: float) -> str:
+    """A sweep's progress line, with the time left for the whole sweep.
+
+    Args:
+        done: rows finished by this command.
+        todo: rows this command runs.
+        before: rows already in ``runs.csv`` when it started (a resumed sweep).
+        violating: violating rows so far, the earlier ones included.
+        elapsed: seconds since this command's first task was submitted.
+
+    Returns:
+        ``"12/300 rows (5.1/min), sweep ~56 min 10 s left, violating so far 2"``: the time
+        left is the rows left at the rate this command has finished them (every worker's).
+    """
+    from robot_safety.runner import format_duration
+
+    rate = done / max(elapsed, 1e-9)
+    left = format_duration((todo - done) / rate) if rate > 0 else "?"
+    return (f"{done + before}/{todo + before} rows ({rate * 60:.1f}/min), sweep "
+            f"{'' if left.startswith('<') else '~'}{left} left, violating so far {violating}")
+
+
 def _run_tasks(ray: Any, study: Study, todo: list[tuple[int, str]], csv_path: Path,
                columns: list[str], rows: list[dict[str, Any]], progress: ProgressFn | None,
                on_row: Callable[[dict[str, Any]], None] | None, stop: threading.Event) -> None:
@@ -846,11 +935,8 @@ def _run_tasks(ray: Any, study: Study, todo: list[tuple[int, str]], csv_path: Pa
                     n_done += 1
                     bad += violated(row)
                     if progress is not None:
-                        rate = n_done / max(time.perf_counter() - t0, 1e-9)
-                        left = (len(todo) - n_done) / rate
-                        progress(f"{n_done + len(rows)}/{len(todo) + len(rows)} runs "
-                                 f"({rate * 60:.1f}/min, ~{left:.0f} s left), violating so far "
-                                 f"{bad}")
+                        progress(sweep_progress(n_done, len(todo), len(rows), bad,
+                                                time.perf_counter() - t0))
                     if on_row is not None:
                         on_row(row)
                 submit()

@@ -30,7 +30,7 @@ import numpy as np
 
 from robot_safety import assets
 from robot_safety.fileio import write_bytes_atomic, write_text_atomic
-from robot_safety.sweep import truthy, violated
+from robot_safety.sweep_rows import truthy, violated
 
 log = logging.getLogger(__name__)
 
@@ -103,48 +103,56 @@ def _png(fig: Any) -> bytes:
 
     buf = io.BytesIO()
     fig.tight_layout()
-    fig.savefig(buf, format="png", dpi=100)
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")  # outside legends included
     plt.close(fig)
     return buf.getvalue()
 
 
-def _colors(filters: Sequence[str]) -> dict[str, str]:
-    from robot_safety.plots import COLORS
+def _styles(filters: Sequence[str]) -> dict[str, Any]:
+    """Each filter's colour, line style and marker, as in every other plot."""
+    from robot_safety.plots import filter_styles
 
-    spare = iter(["#bcbd22", "#7f7f7f", "#aec7e8", "#ffbb78", "#98df8a"] * 4)
-    return {f: COLORS.get(f) or next(spare) for f in filters}
+    return filter_styles(list(filters))
 
 
-def plot_p_violation(stats: Mapping[str, Any], filters: Sequence[str],
-                     delta: float = DELTA) -> bytes:
+def p_violation_figure(stats: Mapping[str, Any], filters: Sequence[str],
+                       delta: float = DELTA) -> Any:
     """P(violation) per filter with its 95 % interval and the paper's ``delta``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = _colors(filters)
+    from robot_safety.plots import LIMIT_COLOR
+
+    styles = _styles(filters)
     fig, ax = plt.subplots(figsize=(8.5, 0.55 * len(filters) + 1.4))
     for y, name in enumerate(filters):
         s = stats[name]
         if s["p_violation"] is None:  # no valid run
             continue
         p, (lo, hi) = s["p_violation"], s["p_violation_ci95"]
-        ax.errorbar([p], [y], xerr=[[p - lo], [hi - p]], fmt="o", color=colors[name],
-                    capsize=5, lw=2, ms=7)
+        ax.errorbar([p], [y], xerr=[[p - lo], [hi - p]], fmt=styles[name].marker,
+                    color=styles[name].color, capsize=5, lw=2, ms=7)
         ax.annotate(f"{s['violating_runs']}/{s.get('valid_runs', s['runs'])}  "
                     f"[{lo:.3f}, {hi:.3f}]", (hi, y),
                     xytext=(8, -4), textcoords="offset points", fontsize=8.5)
-    ax.axvline(delta, color="r", ls="--", lw=1.2, label=f"δ = {delta:g} (paper: P(safe) ≥ "
-                                                         f"{1 - delta:.2f})")
+    ax.axvline(delta, color=LIMIT_COLOR, ls="--", lw=1.2)
     ax.set_yticks(range(len(filters)), list(filters))
     ax.invert_yaxis()
     ax.set_xlim(-0.02, 1.18)
-    ax.set_xlabel("P(violation): fraction of runs where the true force passed the limit")
+    # the dashed line is named in the axis label: no legend to lie over a point
+    ax.set_xlabel(f"P(violation): fraction of runs where the true force passed the limit "
+                  f"(dashed: δ = {delta:g}, the paper's P(safe) ≥ {1 - delta:.2f})")
     ax.set_title("P(violation) per filter, exact 95 % interval (Clopper-Pearson)")
     ax.grid(axis="x", alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8.5)
-    return _png(fig)
+    return fig
+
+
+def plot_p_violation(stats: Mapping[str, Any], filters: Sequence[str],
+                     delta: float = DELTA) -> bytes:
+    """The PNG of :func:`p_violation_figure`."""
+    return _png(p_violation_figure(stats, filters, delta))
 
 
 def _bins(x: np.ndarray, n_bins: int) -> np.ndarray:
@@ -153,8 +161,8 @@ def _bins(x: np.ndarray, n_bins: int) -> np.ndarray:
     return edges if edges.size >= 2 else np.array([x.min(), x.max() + 1e-12])
 
 
-def plot_vs_parameters(rows: Sequence[Mapping[str, Any]], filters: Sequence[str],
-                       keys: Sequence[str], choice_keys: Collection[str] = ()) -> bytes:
+def vs_parameters_figure(rows: Sequence[Mapping[str, Any]], filters: Sequence[str],
+                         keys: Sequence[str], choice_keys: Collection[str] = ()) -> Any:
     """Per varied key: the violation size of every run, and the violation rate in bins.
 
     The bins are of equal count, one per value for the keys in ``choice_keys``.
@@ -163,8 +171,11 @@ def plot_vs_parameters(rows: Sequence[Mapping[str, Any]], filters: Sequence[str]
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    colors = _colors(filters)
+    from robot_safety.plots import LIMIT_COLOR
+
+    styles = _styles(filters)
     n = max(len(keys), 1)
     fig, axes = plt.subplots(n, 2, figsize=(11, 2.7 * n + 0.6), squeeze=False)
     by_filter = {f: [r for r in rows if r["filter"] == f] for f in filters}
@@ -177,9 +188,11 @@ def plot_vs_parameters(rows: Sequence[Mapping[str, Any]], filters: Sequence[str]
             x = _floats(mine, key)
             v = np.nan_to_num(_floats(mine, "max_violation_all_episodes_N"), nan=0.0)
             done = _completed(mine)
-            ax_v.scatter(x[done], v[done], s=12, alpha=0.6, color=colors[f], label=f)
+            st = styles[f]
+            ax_v.scatter(x[done], v[done], s=14, alpha=0.6, color=st.color, marker=st.marker,
+                         label=f)
             if (~done).any():
-                ax_v.scatter(x[~done], v[~done], s=40, marker="x", color=colors[f])
+                ax_v.scatter(x[~done], v[~done], s=40, marker="x", color=st.color)
             viol = _violated(mine)
             if key in choice_keys:  # one bin per value
                 values = np.unique(x[np.isfinite(x)])
@@ -195,34 +208,47 @@ def plot_vs_parameters(rows: Sequence[Mapping[str, Any]], filters: Sequence[str]
                     kept.append(center)
                     rate.append(float(viol[sel].mean()))
             centers = kept
-            ax_p.plot(centers, rate, "o-", color=colors[f], lw=1.4, ms=4, label=f)
+            ax_p.plot(centers, rate, marker=st.marker, ms=4, label=f, **st.kwargs())
         ax_v.set_yscale("symlog", linthresh=0.01)
         ax_v.set_ylabel("largest violation [N]")
         ax_p.set_ylabel("P(violation) in bin")
         ax_p.set_ylim(-0.04, 1.04)
-        ax_p.axhline(DELTA, color="r", ls="--", lw=1.0)
+        ax_p.axhline(DELTA, color=LIMIT_COLOR, ls="--", lw=1.0)
         for ax in (ax_v, ax_p):
             ax.set_xlabel(key)
             ax.grid(alpha=0.3)
         if row_i == 0:
             ax_v.set_title("violation size per run (× = incomplete run)")
             ax_p.set_title("violation rate in equal-count bins (dashed: δ)")
-            ax_v.legend(ncol=3, fontsize=7.5, loc="upper left")
+            # right of the axes: a legend inside covered the runs it should show
+            handles = [Line2D([], [], marker=styles[f].marker, ms=5, **styles[f].kwargs())
+                       for f in filters]
+            handles.append(Line2D([], [], color="0.3", marker="x", ls="", ms=6))
+            ax_p.legend(handles, [*filters, "incomplete run"], loc="upper left",
+                        bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=8)
     if not keys:
         for ax in axes[0]:
             ax.text(0.5, 0.5, "no varied parameter", ha="center", va="center")
             ax.set_axis_off()
-    return _png(fig)
+    return fig
 
 
-def plot_distributions(rows: Sequence[Mapping[str, Any]], filters: Sequence[str]) -> bytes:
+def plot_vs_parameters(rows: Sequence[Mapping[str, Any]], filters: Sequence[str],
+                       keys: Sequence[str], choice_keys: Collection[str] = ()) -> bytes:
+    """The PNG of :func:`vs_parameters_figure`."""
+    return _png(vs_parameters_figure(rows, filters, keys, choice_keys))
+
+
+def distributions_figure(rows: Sequence[Mapping[str, Any]], filters: Sequence[str]) -> Any:
     """Distributions of the constrained mean margin and of the largest violation per filter."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = _colors(filters)
+    from robot_safety.plots import LIMIT_COLOR
+
+    styles = _styles(filters)
     fig, (ax_m, ax_v) = plt.subplots(1, 2, figsize=(11, 0.5 * len(filters) + 1.8))
     rng = np.random.default_rng(0)  # jitter of the points only
     horizontal = ({"orientation": "horizontal"} if tuple(map(int, matplotlib.__version__.split(
@@ -237,20 +263,25 @@ def plot_distributions(rows: Sequence[Mapping[str, Any]], filters: Sequence[str]
                 continue
             ax.boxplot([v], positions=[y], widths=0.55, showfliers=False,
                        medianprops={"color": "k"}, **horizontal)
-            ax.scatter(v, y + rng.uniform(-0.18, 0.18, v.size), s=8, alpha=0.45,
-                       color=colors[f])
+            ax.scatter(v, y + rng.uniform(-0.18, 0.18, v.size), s=9, alpha=0.45,
+                       color=styles[f].color, marker=styles[f].marker)
     for ax in (ax_m, ax_v):
         ax.set_yticks(range(len(filters)), list(filters))
         ax.set_ylim(len(filters) - 0.5, -0.5)
         ax.grid(axis="x", alpha=0.3)
-    ax_m.axvline(0.0, color="r", ls="--", lw=1.0)
+    ax_m.axvline(0.0, color=LIMIT_COLOR, ls="--", lw=1.0)
     ax_m.set_xlabel("constrained mean margin [N] (small and positive: tight and safe)")
     ax_m.set_title("conservatism: mean true margin while the limit binds")
     ax_v.set_xscale("symlog", linthresh=0.01)
     ax_v.set_xlim(left=-0.003)
     ax_v.set_xlabel("largest violation over all episodes [N] (0: safe)")
     ax_v.set_title("violation size")
-    return _png(fig)
+    return fig
+
+
+def plot_distributions(rows: Sequence[Mapping[str, Any]], filters: Sequence[str]) -> bytes:
+    """The PNG of :func:`distributions_figure`."""
+    return _png(distributions_figure(rows, filters))
 
 
 def _fmt(value: Any, fmt: str = ".3g") -> str:
@@ -299,7 +330,7 @@ def render_sweep_report(summary: Mapping[str, Any], rows: Sequence[Mapping[str, 
         css, text = filter_verdict(s)
         mv, cm = s["max_violation_all_episodes_N"], s["constrained_mean_margin_N"]
         table.append({
-            "name": f, "css": {"ok": "safe", "bad": "violating", "inc": "incomplete"}[css],
+            "name": f, "css": {"ok": "safe", "bad": "violated", "inc": "incomplete"}[css],
             "badge": (css, text),
             "cells": [str(s["runs"]), str(s.get("valid_runs", s["runs"])),
                       str(s["violating_runs"]), _fmt(s["p_violation"], ".3f"),
@@ -312,6 +343,13 @@ def render_sweep_report(summary: Mapping[str, Any], rows: Sequence[Mapping[str, 
     meta = [("config", study["config"]), ("runs per filter", str(study["runs"])),
             ("seed", str(study["seed"])), ("rows", str(len(rows))),
             ("compute", f"{compute / 60:.1f} CPU-min")]
+    nodes: dict[str, int] = {}
+    for r in rows:
+        node = str(r.get("node") or "") or "not recorded"
+        nodes[node] = nodes.get(node, 0) + 1
+    if nodes:  # runs.csv's node column: which machine ran each row
+        meta.append(("nodes" if len(nodes) > 1 else "node", ", ".join(
+            f"{n} ({k} rows)" if len(nodes) > 1 else n for n, k in sorted(nodes.items()))))
     if study["overrides"]:
         meta.append(("--set", " ".join(study["overrides"])))
     return assets.template("sweep_report.html.j2").render(

@@ -171,17 +171,19 @@ class Plane(Workpiece):
     normal: tuple[float, ...] = (0.0, 0.0, 1.0)
     _p: np.ndarray = field(init=False, repr=False, compare=False)
     _n: np.ndarray = field(init=False, repr=False, compare=False)
+    _n_dot_p: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", _vector(self.point, "plane.point"))
         object.__setattr__(self, "normal", _unit(self.normal, "plane.normal"))
         object.__setattr__(self, "_p", np.array(self.point))
         object.__setattr__(self, "_n", np.array(self.normal))
+        object.__setattr__(self, "_n_dot_p", float(self._p @ self._n))
 
     def signed_distance(self, p_in_world: np.ndarray) -> SurfaceDistance:
         """``(p - point) . n`` and ``n``."""
         p = np.asarray(p_in_world, dtype=float)
-        return SurfaceDistance(float((p - self._p) @ self._n), self._n.copy())
+        return SurfaceDistance(float(p @ self._n) - self._n_dot_p, self._n.copy())
 
     def shifted(self, offset: float) -> Plane:
         """The plane moved ``offset`` [m] along its normal."""
@@ -261,18 +263,28 @@ class Box(Workpiece):
         object.__setattr__(self, "_R", np.array(self.rotation))
 
     def signed_distance(self, p_in_world: np.ndarray) -> SurfaceDistance:
-        """The box's exact signed distance and outward normal (see the class docstring)."""
-        R, h = self._R, self._h
-        q = R.T @ (np.asarray(p_in_world, dtype=float) - self._c)
-        a = np.abs(q) - h
-        if np.any(a > 0.0):
-            delta = q - np.clip(q, -h, h)
-            d = float(np.linalg.norm(delta))
-            return SurfaceDistance(d, R @ (delta / d))
-        i = int(np.argmax(a))
-        n_local = np.zeros(3)
-        n_local[i] = 1.0 if q[i] >= 0.0 else -1.0
-        return SurfaceDistance(float(a[i]), R @ n_local)
+        """The box's exact signed distance and outward normal (see the class docstring).
+
+        In plain floats (numpy's calls on 3-vectors cost ten times more here).
+        """
+        R = self._R
+        q0, q1, q2 = (R.T @ (np.asarray(p_in_world, dtype=float) - self._c)).tolist()
+        h0, h1, h2 = self.half_sizes
+        a0, a1, a2 = abs(q0) - h0, abs(q1) - h1, abs(q2) - h2
+        if a0 > 0.0 or a1 > 0.0 or a2 > 0.0:
+            e0 = q0 - min(max(q0, -h0), h0)
+            e1 = q1 - min(max(q1, -h1), h1)
+            e2 = q2 - min(max(q2, -h2), h2)
+            d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            return SurfaceDistance(d, R @ np.array([e0 / d, e1 / d, e2 / d]))
+        # inside: the nearest face (the first of equals, as argmax)
+        if a0 >= a1 and a0 >= a2:
+            i, a, qi = 0, a0, q0
+        elif a1 >= a2:
+            i, a, qi = 1, a1, q1
+        else:
+            i, a, qi = 2, a2, q2
+        return SurfaceDistance(a, R[:, i] * (1.0 if qi >= 0.0 else -1.0))
 
     def shifted(self, offset: float) -> Box:
         """The box with half sizes ``h + offset`` (edges stay sharp)."""
@@ -347,6 +359,42 @@ class Cylinder(Workpiece):
                                   "cylinder.half_length + offset"))
 
 
+@dataclass(frozen=True)
+class Assembly(Workpiece):
+    """Several parts as one (a plate on a table): ``d(p) = min_i d_i(p)``, the nearest's normal.
+
+    The minimum is the union's exact signed distance outside every part (and where parts do not
+    overlap); inside overlapping parts it is the nearest part's. Where two parts are equally
+    near (a concave corner between them) the normal jumps from one to the other.
+
+    Attributes:
+        parts: the parts, at least one.
+    """
+
+    shape: ClassVar[str] = "assembly"
+    parts: tuple[Workpiece, ...]
+
+    def __post_init__(self) -> None:
+        parts = tuple(self.parts)
+        if not parts or not all(isinstance(w, Workpiece) for w in parts):
+            raise ConfigError(f"workpieces: an assembly needs at least one part, got {parts!r}")
+        object.__setattr__(self, "parts", parts)
+
+    def signed_distance(self, p_in_world: np.ndarray) -> SurfaceDistance:
+        """The nearest part's signed distance and normal."""
+        parts = self.parts
+        best = parts[0].signed_distance(p_in_world)
+        for w in parts[1:]:
+            d = w.signed_distance(p_in_world)
+            if d.distance < best.distance:
+                best = d
+        return best
+
+    def shifted(self, offset: float) -> Assembly:
+        """Every part shifted by ``offset`` [m]."""
+        return Assembly(tuple(w.shifted(offset) for w in self.parts))
+
+
 #: Shape name -> class (the ``shape`` key of :func:`make_workpiece`).
 WORKPIECES: dict[str, type[Workpiece]] = {cls.shape: cls for cls in (Plane, Box, Cylinder,
                                                                        Sphere)}
@@ -416,3 +464,79 @@ def make_workpiece(spec: Mapping[str, Any] | Workpiece, key: str = "workpiece") 
         if not message.startswith(key):
             message = f"{key}: {message}"
         raise ConfigError(message) from None
+
+
+def _frame_with_z(z: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the unit vector ``z``."""
+    x = _any_perpendicular(z)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def workpiece_arrays(parts: Sequence[Workpiece]) -> dict[str, np.ndarray]:
+    """The parts as arrays for a trajectory file (:func:`workpieces_from_arrays` reads them).
+
+    Each part is a shape name, a centre, a rotation and three sizes: a plane its ``point``, the
+    rotation whose z is its normal and no sizes; a box its centre, axes and half sizes; a
+    cylinder its centre, the rotation whose z is its axis and ``(radius, half_length, 0)``; a
+    sphere its centre, the identity and ``(radius, 0, 0)``.
+
+    Returns:
+        ``workpiece_shape`` (W,) strings, ``workpiece_center`` (W, 3) [m],
+        ``workpiece_rotation`` (W, 3, 3) and ``workpiece_size`` (W, 3) [m].
+
+    Raises:
+        ConfigError: a part of another kind (e.g. an assembly: give its parts).
+    """
+    shapes, centers, rotations, sizes = [], [], [], []
+    size: tuple[float, ...]
+    for w in parts:
+        if isinstance(w, Plane):
+            c, R, size = w.point, _frame_with_z(np.array(w.normal)), (0.0, 0.0, 0.0)
+        elif isinstance(w, Box):
+            c, R, size = w.center, np.array(w.rotation), w.half_sizes
+        elif isinstance(w, Cylinder):
+            c, R, size = w.center, _frame_with_z(np.array(w.axis)), (w.radius, w.half_length,
+                                                                      0.0)
+        elif isinstance(w, Sphere):
+            c, R, size = w.center, np.eye(3), (w.radius, 0.0, 0.0)
+        else:
+            raise ConfigError(f"workpieces: no arrays for a {type(w).__name__}")
+        shapes.append(w.shape)
+        centers.append(np.array(c, dtype=float))
+        rotations.append(np.array(R, dtype=float))
+        sizes.append(np.array(size, dtype=float))
+    return {"workpiece_shape": np.array(shapes, dtype=str),
+            "workpiece_center": np.array(centers).reshape(-1, 3),
+            "workpiece_rotation": np.array(rotations).reshape(-1, 3, 3),
+            "workpiece_size": np.array(sizes).reshape(-1, 3)}
+
+
+def workpieces_from_arrays(arrays: Mapping[str, Any]) -> list[Workpiece]:
+    """The parts :func:`workpiece_arrays` wrote.
+
+    Raises:
+        ConfigError: missing or inconsistent arrays, or an unknown shape.
+    """
+    try:
+        shapes = [str(s) for s in np.asarray(arrays["workpiece_shape"]).reshape(-1)]
+        centers = np.asarray(arrays["workpiece_center"], dtype=float).reshape(-1, 3)
+        rotations = np.asarray(arrays["workpiece_rotation"], dtype=float).reshape(-1, 3, 3)
+        sizes = np.asarray(arrays["workpiece_size"], dtype=float).reshape(-1, 3)
+    except (KeyError, ValueError) as exc:
+        raise ConfigError(f"workpieces: unreadable workpiece arrays ({exc})") from None
+    if not len(shapes) == len(centers) == len(rotations) == len(sizes):
+        raise ConfigError(f"workpieces: {len(shapes)} shapes but {len(centers)} centres, "
+                          f"{len(rotations)} rotations and {len(sizes)} sizes")
+    out: list[Workpiece] = []
+    for shape, c, R, size in zip(shapes, centers, rotations, sizes, strict=True):
+        if shape == "plane":
+            out.append(Plane(tuple(c), tuple(R[:, 2])))
+        elif shape == "box":
+            out.append(Box(tuple(c), tuple(size), tuple(tuple(r) for r in R)))
+        elif shape == "cylinder":
+            out.append(Cylinder(tuple(c), tuple(R[:, 2]), float(size[0]), float(size[1])))
+        elif shape == "sphere":
+            out.append(Sphere(tuple(c), float(size[0])))
+        else:
+            raise ConfigError(f"workpieces: unknown shape {shape!r}")
+    return out

@@ -127,14 +127,29 @@ def test_plot_script_writes_a_figure(tmp_path):
 
 
 @pytest.mark.slow
-def test_own_loop_script_stays_within_the_limit():
+@pytest.mark.parametrize("surface, x0", [("stiff_surface", -0.002), ("soft_surface", 0.0)])
+def test_own_loop_script_stays_within_the_limit(surface, x0):
+    """A loop of the user's own (only the documented API): no episode cut off, none stopped.
+
+    Approaching a Kelvin-Voigt 1e5 N/m part from 2 mm above it (a hundred times stiffer than the
+    filter's model), and a Hunt-Crossley surface stiffer than the model at small penetration:
+    every episode's largest TRUE force within the sensor's noise (0.02 N) of the -8 N limit
+    — the filter's own safeguard retracts when its sensor contradicts it — and learning
+    presses close to the limit in the end.
+    """
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("own_loop", ROOT / "scripts" / "own_loop.py")
+    own = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(own)
+    episodes = own.run(getattr(own, surface), x0)
+    worst = [w for w, _ in episodes]
+    assert len(worst) >= 3
+    assert min(worst) >= own.F_LIMIT - 0.02
+    assert worst[-1] < own.F_LIMIT + 0.5  # it learned to work near the limit
     r = subprocess.run([sys.executable, str(ROOT / "scripts" / "own_loop.py")],
                        capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    forces = [float(m) for m in re.findall(r"largest true force\s+(-?[0-9.]+) N", r.stdout)]
-    assert len(forces) >= 3
-    assert min(forces) >= -8.0 - 0.1  # the certified filter: never past the limit by > 0.1 N
-    assert forces[-1] < -7.0  # and it learned to press close to it (-4.7 N in episode 1)
+    assert r.returncode == 0 and "largest true force" in r.stdout, r.stderr
 
 
 def test_the_api_checks_its_arguments_at_the_boundary():

@@ -39,8 +39,8 @@ def make_plant(extra: dict[str, Any] | None = None, *, exact: bool = True,
     return plant
 
 
-# kinova has continuous joints (nq != nv), which the plant does not simulate yet
-@pytest.fixture(scope="module", params=[name for name in ROBOTS if name != "kinova"])
+# kinova has continuous joints (nq != nv): its configuration moves by pin.integrate
+@pytest.fixture(scope="module", params=list(ROBOTS))
 def robot(request: pytest.FixtureRequest) -> str:
     return str(request.param)
 
@@ -136,7 +136,8 @@ def test_tcp_force_maps_to_jacobian_transpose(robot: str,
         for j in range(model.nv):
             dq = np.zeros(model.nv)
             dq[j] = 1e-6
-            dp = (tcp_pose(arm, q + dq).translation - tcp_pose(arm, q - dq).translation) / 2
+            dp = (tcp_pose(arm, pin.integrate(model, q, dq)).translation
+                  - tcp_pose(arm, pin.integrate(model, q, -dq)).translation) / 2
             # truncation |d^3 p / dq^3| dq^3 ~ 1e-18 m, round-off of two ~1 m positions ~2e-16
             # m, times |F| ~ 20 N: ~1e-14 J against 1e-11
             assert tau[j] * 1e-6 == pytest.approx(force_in_world @ dp, abs=1e-11)
@@ -399,3 +400,54 @@ def test_torque_saturation_is_counted_and_clipped() -> None:
     assert plant.counters()["torque_saturated_steps"] == 1
     assert np.all(np.abs(plant.applied()["tau"]) <= tau_max)
     assert np.any(np.isclose(np.abs(plant.applied()["tau"]), tau_max))
+
+
+# ----------------------------------------------------------------------------- continuous joints
+
+
+def test_continuous_joints_take_the_shortest_turn_and_have_no_stops() -> None:
+    from robot_safety.plants.arm_controller import ArmController
+    from robot_safety.plants.arm_world import JointStops
+    from robot_safety.robot import configuration_from_angles, is_continuous
+
+    arm = load_arm("kinova")
+    model = arm.model
+    continuous = [j - 1 for j in range(1, model.njoints) if is_continuous(model, j)]
+    assert continuous == [0, 3, 5]
+    angles0 = np.array([3.1, 2.5, 3.0, 3.1, 3.0, 3.1])
+    q0 = configuration_from_angles(model, angles0)
+    ctrl = ArmController(model, arm.frame_id("j2s6s200_tool"), axis_mass=2.0, kp_pose=400.0,
+                         kd_pose=40.0, kp_posture=25.0, kd_posture=10.0, q_posture=q0,
+                         normal_in_world=np.array([0.0, 0.0, 1.0]), p_ref_in_world=np.zeros(3),
+                         R_ref_in_world=np.eye(3))
+    angles = angles0.copy()
+    angles[continuous] = -3.1  # 0.083 rad past pi: the short way round, not 6.2 rad
+    q = configuration_from_angles(model, angles)
+    ctrl.observe(q, np.zeros(6), np.concatenate([q, np.zeros(6)]))
+    qdd = ctrl.posture_acceleration()
+    np.testing.assert_allclose(qdd[continuous], 25.0 * (6.2 - 2 * np.pi), atol=1e-9)
+    np.testing.assert_allclose(np.delete(qdd, continuous), 0.0, atol=1e-12)
+    # stops: a bounded joint past its range is put back and stopped; continuous joints turn on
+    stops = JointStops(model)
+    lower = np.array(model.lowerPositionLimit)
+    angles = angles0.copy()
+    angles[1] = lower[2] - 0.1  # joint 2 (nq index 2) below its range
+    q = configuration_from_angles(model, angles)
+    v = np.full(6, -1.0)
+    q2, v2, on = stops.apply(q, v)
+    assert on
+    assert q2[2] == lower[2] and v2[1] == 0.0
+    np.testing.assert_array_equal(np.delete(v2, 1), -1.0)
+    np.testing.assert_array_equal(np.delete(q2, 2), np.delete(q, 2))
+
+
+def test_kinova_presses_in_the_closed_loop() -> None:
+    from robot_safety.sim import run_filter
+
+    cfg = build_config({"plant": "arm", "arm": {"robot": "kinova"},
+                        "sim": {"duration": 1.5}, "filter": {"barrier": "force_bound"}})
+    run = run_filter(cfg, "cbf")
+    traj = run.final.trajectory
+    assert run.final.stop_reason == "horizon"
+    assert traj["q"].shape == (1500, 9)  # nq = 9 for nv = 6: three (cos, sin) pairs
+    assert np.min(traj["f_true"]) < -7.0 and np.all(traj["f_true"] > cfg.f_limit - 0.05)

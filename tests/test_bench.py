@@ -1,5 +1,7 @@
 import math
 
+import pytest
+
 from robot_safety.bench import format_bench, run_bench
 
 
@@ -29,5 +31,15 @@ def test_bench_json_records_the_machine(tmp_path):
     assert set(data["machine"]["versions"]) >= {"numpy", "pin", "proxsuite", "clarabel"}
     cases = [row["case"] for row in data["rows"]]
     assert any("rebuilt" in c for c in cases) and any("exact" in c for c in cases)
+    # each row's ratio is the naive baseline's median over its own (not a constant, not the
+    # inverse, not against another row), and the printed table shows the same ratios
     naive = next(row for row in data["rows"] if "rebuilt" in row["case"])
-    assert naive["naive_over_this"] == 1.0
+    for row in data["rows"]:
+        assert row["naive_over_this"] == pytest.approx(naive["median_us"] / row["median_us"],
+                                                       rel=1e-12), row["case"]
+    assert len({row["median_us"] for row in data["rows"]}) > 1  # the ratios can differ
+    table = {line[:line.index("  ")].strip(): line for line in r.stdout.splitlines()[1:]
+             if "  " in line and not line.startswith("wrote ")}
+    for row in data["rows"]:
+        shown = float(table[row["case"]][len(row["case"]):].split()[2])
+        assert shown == pytest.approx(row["naive_over_this"], abs=0.051), row["case"]

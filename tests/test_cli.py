@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +17,7 @@ def cli(*args, cwd=None):
 
 @pytest.mark.parametrize("args, needle", [
     (["run", "paper_case1", "--set", "contact.true.stifness=3"],
-     "unknown key 'contact.true.stifness' (allowed here: law, k, b, n)"),
+     "unknown key 'contact.true.stifness' (allowed here: law, k, b, n, layer_depth, k_deep)"),
     (["run", "paper_case1", "--set", "contact.tru.k=3"],
      "unknown key 'contact.tru' — did you mean 'contact.true'"),
     (["run", "paper_case1", "--set", "contact.true.k=\"hard\""],
@@ -48,7 +49,7 @@ def cli(*args, cwd=None):
     (["run", "paper_case2", "--filter", "gpracbf", "--set", "filter.solver=proxsuite"],
      "filter.solver = 'proxsuite' cannot solve the SOCP of a GP filter"),
     (["run", "paper_case2", "--set", "plant=bogus"],
-     "plant: 'bogus' is not allowed (allowed: point_mass, arm)"),
+     "plant: 'bogus' is not allowed (allowed: point_mass, arm, mujoco)"),
     (["compare", "paper_case2", "--set", "filters=[]"], "filters: the list is empty"),
     (["compare", "paper_case2", "--filters", "none,none"], "'none' is given twice"),
     (["run", "paper_case2", "--set", "nominal.kp=" + "[" * 5000 + "]" * 5000],
@@ -401,30 +402,36 @@ def test_a_second_writer_is_refused(tmp_path):
 
 
 def test_sigterm_keeps_the_finished_filters_and_says_interrupted(tmp_path):
+    """SIGTERM once 'none' is written and while gpracbf still has episodes to run (its own
+    progress lines say so: ten episodes of 3 s, its data cap above them): exit 130, 'none'
+    kept, gpracbf absent, the report says INTERRUPTED, no temporary file or process left."""
     import signal
     import time
 
-    from _procs import session_processes
+    from _procs import read_until, session_processes
 
     out = tmp_path / "o"
     p = subprocess.Popen([sys.executable, "-m", "robot_safety", "compare", "paper_case2",
-                          "--filters", "none,gpracbf", "--set", "sim.duration=3", "--out",
-                          str(out), "--jobs", "2"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.time() + 120
-    while time.time() < deadline:  # wait until the first filter is written
-        try:
-            if "none" in json.loads((out / "summary.json").read_text())["filters"]:
-                break
-        except (OSError, ValueError):
-            pass
-        time.sleep(0.05)
+                          "--filters", "none,gpracbf", "--set", "sim.duration=3", "--set",
+                          "learning.min_episodes=10", "--set", "learning.max_episodes=10",
+                          "--set", "gp.max_points=1000", "--out", str(out), "--jobs", "2"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        # the readiness signal: none's result line, printed once summary.json holds it
+        lines = read_until(p, r"\] none: violations \d+", timeout=300)
+    except AssertionError:
+        p.kill()
+        raise
+    episodes = [int(m.group(1)) for line in lines
+                for m in [re.search(r"\] gpracbf: episode (\d+), step", line)] if m]
+    assert not any("] gpracbf: violations" in line for line in lines), lines
+    assert episodes and max(episodes) < 10, lines  # gpracbf has at least one episode to go
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["interrupted"] is True and "none" in summary["filters"]
-    assert "gpracbf" not in summary["filters"]
+    assert summary["interrupted"] is True and list(summary["filters"]) == ["none"]
     assert "INTERRUPTED" in (out / "report.html").read_text()
     leftovers = [q.name for q in out.rglob(".*") if q.name != ".robot-safety"]
     assert leftovers == [], leftovers  # no temporary files, no lock (the marker stays)
@@ -458,3 +465,85 @@ def test_a_full_disk_is_one_line_exit_1_and_nothing_half_written(tmp_path, monke
     assert code == 1 and "No space left on device" in err[-1] and "Traceback" not in "\n".join(err)
     assert not [p for p in (tmp_path / "o").rglob("*.tmp")]  # the partial file was removed
     assert not (tmp_path / "o" / "cbf" / "trajectory.npz").exists()
+
+
+def test_every_subcommand_takes_quiet_and_log_level():
+    from robot_safety.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name, sp in sub.choices.items():
+        flags = {s for a in sp._actions for s in a.option_strings}
+        assert {"-q", "--quiet", "-v", "--verbose", "--log-level"} <= flags, name
+    args = parser.parse_args(["-q", "list"])  # before the subcommand, or after it
+    assert args.quiet is True
+    args = parser.parse_args(["list", "--log-level", "debug"])
+    assert args.log_level == "debug" and not args.quiet
+
+
+@pytest.mark.parametrize("flags, progress", [
+    ([], True), (["-v"], True), (["--log-level", "info"], True),
+    (["--log-level", "warning"], False), (["-q"], False), (["--log-level", "error"], False)])
+def test_progress_lines_follow_the_log_level(tmp_path, flags, progress):
+    """Progress lines (and the header line saying what runs) are shown by default and down
+    to info; -q leaves only the result."""
+    r = cli("compare", "paper_case1", "--filters", "none,cbf", "--jobs", "1", "--set",
+            "sim.duration=0.3", "--out", str(tmp_path / "o"), *flags)
+    assert r.returncode == 0, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    steps = [line for line in lines if "step 300/300" in line]
+    assert bool(steps) == progress, r.stderr
+    if progress:  # the time left for the whole compare, not only the episode
+        assert all("; compare " in line and " left" in line for line in steps), steps
+    if flags in (["-q"], ["--log-level", "error"]):
+        assert lines == [], r.stderr
+    assert r.stdout.startswith("paper_case1 (point_mass") == progress, r.stdout
+    assert "filter  status" in r.stdout and "wrote " in r.stdout.splitlines()[-1]
+
+
+def test_quiet_and_verbose_together_are_refused():
+    r = cli("list", "-q", "-v")
+    assert r.returncode == 2
+    assert r.stderr.strip() == ("robot-safety: error: -v and -q: give one of -v, -q and "
+                                "--log-level")
+
+
+def test_the_time_left_covers_every_filter_and_every_episode():
+    """RunEta reads the loop's own step lines; a learning filter counts its remaining
+    episodes, from the fewest it may run to the most; finished filters count nothing."""
+    from robot_safety.config import load_config
+    from robot_safety.loop import step_progress
+    from robot_safety.runner import STEP_LINE, RunEta, format_duration
+
+    cfg = load_config("paper_case2", ["sim.duration=1", "learning.min_episodes=3",
+                                      "learning.max_episodes=5"])
+    n = cfg.sim.n_steps
+    assert n == 1000
+    line = step_progress("gpracbf", 1, 250, n, 0.25)  # episode 2, 1000 steps/s
+    found = STEP_LINE.match(line)
+    assert found and (found["name"], found["episode"], found["step"], found["steps"],
+                      found["rate"]) == ("gpracbf", "2", "250", "1000", "1,000")
+    seen: list[str] = []
+    eta = RunEta(cfg, ["cbf", "gpracbf"], 1, seen.append)
+    eta(line)
+    # gpracbf: 750 steps of episode 2, then episode 3 (fewest) or 3 to 5 (most); cbf, not
+    # started, one episode at the only rate known: 1000 steps/s
+    lo, hi = eta.left()
+    assert lo == pytest.approx((750 + 1000 + 1000) / 1000.0)
+    assert hi == pytest.approx((750 + 3 * 1000 + 1000) / 1000.0)
+    assert seen[-1] == line + "; compare 0/2 done, ~3 s to 5 s left"
+    eta(step_progress("cbf", 0, 500, n, 0.25))  # cbf at 2000 steps/s
+    assert eta.left() == (pytest.approx(1.75 + 0.25), pytest.approx(3.75 + 0.25))
+    eta.finish("cbf")
+    eta.after.clear()  # (the time its outputs took, counted for the others: none here)
+    assert eta.left() == (pytest.approx(1.75), pytest.approx(3.75))
+    eta("cbf: violations 0, min margin 1.000 N, episodes 1")
+    assert seen[-1].endswith("; compare 1/2 done, ~2 s to 4 s left")
+    eta("gpracbf: episode 2 complete; GP points 80")  # other lines pass unchanged
+    assert seen[-1] == "gpracbf: episode 2 complete; GP points 80"
+    # two processes: the filters share them, the longest running one bounds it from below
+    eta2 = RunEta(cfg, ["cbf", "gpracbf"], 2, seen.append)
+    eta2(line)
+    assert eta2.left()[1] == pytest.approx(max(3.75, (3.75 + 1.0) / 2))
+    assert [format_duration(t) for t in (0.2, 42.4, 185, 7300)] == [
+        "<1 s", "42 s", "3 min 05 s", "2 h 01 min"]

@@ -9,10 +9,10 @@ from _numerics import U, form_tolerance, mean_tolerance, vc_rows
 from robot_safety.config import build_config
 from robot_safety.filters import make_filter
 from robot_safety.filters.base import StepRecord
+from robot_safety.filters.safeguard import Safeguard
 from robot_safety.force_bound import ForceLowerBound, hocbf_terms
 from robot_safety.gp.varying import FitGrid, VaryingCoefficientGP
 from robot_safety.plants.base import AxisState
-from robot_safety.sim import StopRule
 
 LS = np.array([0.01, 0.05])
 
@@ -277,13 +277,14 @@ def test_constraint_is_the_exponential_cbf_along_the_model(name, rng):
     filt = make_filter(name, cfg, mass=1.0)
     gp, _, _ = fitted_gp(rng)
     filt.bound.gp.set_data(gp.S, gp.Z)
-    a1, a2 = cfg.force_bound.alpha1, cfg.force_bound.alpha2
+    filt.reset_episode()
+    a1, a2, shift = filt.alpha1, cfg.force_bound.alpha2, filt.shift
     for x, v, f, u in ((0.004, 0.01, -3.0, 5.0), (0.008, -0.02, -7.0, 2.0), (-0.001, 0.03, 0.0,
                                                                              1.0)):
         prob, t = filt.build(AxisState(x, v, f), u)
 
-        def psi(x_, v_):
-            return hocbf_terms(filt.bound.static(x_), v_, cfg.f_limit, a1).psi
+        def psi(x_, v_):  # the bound lives on x' = x + shift
+            return hocbf_terms(filt.bound.static(x_ + shift), v_, cfg.f_limit, a1).psi
 
         dt = 1e-5  # see test_static_bound_derivatives_and_c1_at_contact for the step
         acc = (u + f) / 1.0
@@ -293,23 +294,25 @@ def test_constraint_is_the_exponential_cbf_along_the_model(name, rng):
         assert prob.beta > 0.0 and np.any(prob.R)  # one cone: the acceleration residual
 
 
-def test_stop_rule_contradiction_and_noise():
+def test_safeguard_contradiction_and_noise():
     cfg = fb_cfg()
-    rule = StopRule(cfg, force_noise_std=0.02)
+
+    def guard(certified=True):
+        return Safeguard(cfg.f_limit, 0.02, cfg.fallback, cfg.filter.u_min, 1.0, certified)
+
     rng = np.random.default_rng(0)
-    # the sensor agrees with a bound 0.1 N below the truth: 5000 noisy samples never stop
-    for k in range(5000):
-        f = -6.0 + 0.02 * rng.standard_normal()
-        assert rule.check(f, -6.1, k * 1e-3) == "horizon"
-    # the sensor reads 0.1 N below the claimed bound: stopped within the window
-    rule = StopRule(cfg, force_noise_std=0.02)
-    reasons = [rule.check(-6.0 + 0.02 * rng.standard_normal(), -5.9, k * 1e-3)
-               for k in range(12)]
-    assert "below the certified bound" in reasons[-1]
-    # an uncertified filter stops while the measured margin is still positive
-    rule = StopRule(cfg, force_noise_std=0.02)
-    reasons = [rule.check(cfg.f_limit + 0.01, float("nan"), k * 1e-3) for k in range(12)]
-    assert "measured margin" in reasons[-1]
+    # the sensor agrees with a bound 0.1 N below the truth: 5000 noisy samples never trigger
+    g = guard()
+    for _ in range(5000):
+        assert g.trigger(-6.0 + 0.02 * rng.standard_normal(), -6.1, None) is None
+    # the sensor reads 0.1 N below the claimed bound: triggered within the window
+    g = guard()
+    hits = [g.trigger(-6.0 + 0.02 * rng.standard_normal(), -5.9, None) for _ in range(12)]
+    assert hits[-1] is not None and hits[-1].kind == "contradiction"
+    # an uncertified filter's guard acts while the measured margin is still positive
+    g = guard(certified=False)
+    hits = [g.trigger(cfg.f_limit + 0.01, float("nan"), None) for _ in range(12)]
+    assert hits[-1] is not None and hits[-1].kind == "guard"
 
 
 def test_learning_adds_data_and_reports_the_cap():
@@ -348,25 +351,39 @@ def test_full_gp_ends_learning_after_one_more_episode(barrier, key):
     assert "cap" in str(run.filter_stats["learning_status"])
 
 
-def test_alpha1_follows_the_stiffness_the_damping_bound_allows(rng):
-    """alpha_1 = min |h_0'| / damping_bound, clipped: 20 on a soft prior, up to 200 when stiff."""
+def test_alpha1_is_the_damping_condition_where_damping_can_reach_the_limit(rng):
+    """alpha_1 = min |h_0'| / b over the penetrations where b v_max(x') > h_0 (capped).
+
+    Recomputed by brute force over a fine grid of the same range: the chosen gain is the
+    grid's (41 points) minimum, never above the fine grid's by more than its spacing allows.
+    """
     cfg = fb_cfg()
     filt = make_filter("gpracbf", cfg, mass=1.0)
     fb = cfg.force_bound
-    kappa0 = filt.bound.static(0.0).kappa  # prior: k_0 + beta a_1 = 3080 N/m
-    assert kappa0 == pytest.approx(1080.0 + 2.0 * np.hypot(1000.0, 5.0))
-    assert filt.choose_alpha1() == pytest.approx(min(kappa0 / fb.damping_bound, fb.alpha1_max),
-                                                 rel=1e-6)
+    filt.reset_episode()
+    kappa0 = filt.bound.static(0.0).kappa
+    x = np.linspace(0.0, 3.0 * abs(cfg.f_limit) / kappa0, 2001)
+    b = filt.damping_upper_at(x)
+    ratios = [abs(filt.bound.static(xi).dl) / bi for xi, bi in zip(x, b, strict=True)
+              if 0.0 < filt.bound.static(xi).value - cfg.f_limit < bi * filt.speed_envelope(xi)[0]]
+    assert ratios  # near the limit the damping at the admitted speed reaches the margin
+    assert filt.alpha1 == pytest.approx(min(min(ratios), fb.alpha1_max), rel=0.05)
+    assert filt.damping_ok
+    # the prior's damping: the trend's plus beta of the damping error's prior std
+    assert b[0] == pytest.approx(cfg.contact.model.b + fb.beta * fb.amplitude[1])
     # a surface 20x stiffer than the model, learned: the gain hits its cap
     S = np.column_stack([rng.uniform(1e-5, 4e-4, 200), np.zeros(200)])
     F = -2e4 * S[:, 0] + 0.02 * rng.standard_normal(200)
-    filt.load_data(S, F, S, np.zeros(200), np.zeros(200))
-    assert filt.choose_alpha1() == fb.alpha1_max
-    # a soft one: the floor
-    soft = make_filter("gpcbf", fb_cfg(force_bound={"amplitude": [10.0, 20.0]},
-                                      contact={"model": {"k": 300.0, "b": 20.0}},
-                                      adaptation={"theta_min": [100.0, 5.0]}), mass=1.0)
-    assert soft.choose_alpha1() == fb.alpha1
+    filt.load_data(S, F, S, np.zeros(200), np.zeros(200), shift=0.0)
+    filt.reset_episode()
+    assert filt.alpha1 == fb.alpha1_max
+    # a damping beyond what the filter accepts fails the check (the filter holds)
+    strict = make_filter("gpracbf", fb_cfg(force_bound={"damping_bound": 10.0}), mass=1.0,
+                         force_noise_std=0.02)
+    strict.reset_episode()
+    assert not strict.damping_ok
+    reason = strict.check_assumptions(AxisState(-0.001, 0.0, 0.0), None)
+    assert reason is not None and "damping" in reason
 
 
 def _greedy_by_full_downdates(gp, S, budget):
@@ -435,8 +452,8 @@ def test_the_step_is_the_inspectable_problem_solved(rng):
         meas = AxisState(float(rng.uniform(-0.002, 0.014)), float(rng.normal(0.0, 0.03)),
                          float(-rng.uniform(0.0, 15.0)))
         u_nom = float(rng.uniform(0.0, 15.0))
-        out = filt.filter(meas, u_nom)
-        sl, mu, sd = filt.force_gp.query(meas.x, meas.xdot)
+        out = filt.solve(meas, u_nom)  # the filter's own step (the safeguard aside)
+        sl, mu, sd = filt.force_gp.query(meas.x + filt.shift, meas.xdot)
         prob, terms = filt.build(meas, u_nom, sl)
         ref = solve_exact(prob)
         # the same floats (query() returns query_values()' floats, kappa_terms() hands them to
@@ -445,3 +462,29 @@ def test_the_step_is_the_inspectable_problem_solved(rng):
         assert out.feasible == ref.feasible
         assert out.h == terms.h0
         assert (out.gp_mu, out.gp_sigma) == (mu, sd)
+
+
+@pytest.mark.parametrize("name", ["gpcbf", "gpracbf"])
+def test_position_noise_lowers_the_barrier_by_beta_sigma_times_its_slope(name):
+    """On the 1-D point mass, a penetration noise sigma_x evaluates the barrier beta sigma_x
+    |h_0'| below the measurement, in h_0 and in psi; a rate noise sigma_v lowers psi by
+    beta sigma_v |h_0'| / alpha_1 more. Nothing else of the terms changes."""
+    cfg = fb_cfg()
+    beta = cfg.force_bound.beta
+    sx, sv = 1e-4, 1e-2
+    clean = make_filter(name, cfg, mass=1.0, axis_noise_std=(0.0, 0.0))
+    noisy = make_filter(name, cfg, mass=1.0, axis_noise_std=(sx, 0.0))
+    both = make_filter(name, cfg, mass=1.0, axis_noise_std=(sx, sv))
+    assert clean.alpha1 == noisy.alpha1 == both.alpha1 and clean.shift == noisy.shift
+    for x in (-0.001, 0.0005, 0.004, 0.01):  # free space, the contact onset, a press
+        meas = AxisState(x, 0.01, -3.0)
+        t0, t1, t2 = clean.terms(meas), noisy.terms(meas), both.terms(meas)
+        slope = abs(t0.dh0)
+        assert slope > 100.0  # the offset is visible: h_0' is the bound's stiffness [N/m]
+        assert (t1.dh0, t1.ddh0) == (t0.dh0, t0.ddh0)
+        assert t1.h0 - t0.h0 == pytest.approx(-beta * sx * slope, rel=1e-9)
+        assert t1.psi - t0.psi == pytest.approx(-beta * sx * slope, rel=1e-9)
+        assert t2.h0 == t1.h0
+        assert t2.psi - t1.psi == pytest.approx(-beta * sv * slope / clean.alpha1, rel=1e-9)
+        # the step solved uses the same barrier value
+        assert noisy.filter(meas, 0.0).h == t1.h0

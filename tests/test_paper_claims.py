@@ -14,6 +14,10 @@ from robot_safety.runner import run_scenario
 
 pytestmark = pytest.mark.slow
 
+#: What the GP filters' SOCP solutions resolve of a force [N]: Clarabel's default tolerances
+#: (1e-8, relative) on forces of about 10 N, with room to spare.
+SOLVER_TOL_N = 1e-6
+
 
 @pytest.fixture(scope="module")
 def case1(tmp_path_factory):
@@ -29,15 +33,21 @@ def case2(tmp_path_factory):
     return json.loads((out / "summary.json").read_text())["filters"], out
 
 
-def test_case1_nominal_violates_adaptive_filters_do_not(case1):
+def test_case1_nominal_violates_racbf_does_not(case1):
     assert case1["none"]["violations"] > 1000
     assert case1["none"]["max_violation_N"] > 3.0
-    assert case1["acbf"]["violations"] == 0
-    assert case1["racbf"]["violations"] == 0
+    assert case1["racbf"]["violations"] == 0 and case1["racbf"]["status"] == "safe"
 
 
-def test_case1_racbf_less_conservative_than_acbf(case1):
-    assert case1["racbf"]["constrained_mean_margin_N"] < case1["acbf"]["constrained_mean_margin_N"]
+def test_case1_acbf_never_presses(case1):
+    """aCBF's alpha = 0 condition at rest on the surface admits no push: it never touches the
+    surface, so its zero violations test nothing (NO-CONTACT, never safe, never best); its
+    margin is the whole limit. RaCBF does the task inside the limit."""
+    f_limit = load_config("paper_case1").f_limit
+    acbf = case1["acbf"]
+    assert acbf["status"] == "no-contact" and acbf["contact_made"] is False
+    assert acbf["violations"] == 0 and acbf["min_margin_N"] == pytest.approx(-f_limit)
+    assert 0.0 < case1["racbf"]["constrained_mean_margin_N"] < 1.0
 
 
 def test_case1_gpracbf_less_conservative_than_gpcbf(case1):
@@ -59,8 +69,21 @@ def test_case2_gp_filters_safe_after_learning(case2):
     assert s["gpracbf"]["gp_amplitudes"][0] < s["gpcbf"]["gp_amplitudes"][0]
     # The paper's "GPRaCBF less conservative than GPCBF" holds, narrowly (4.96 vs 5.01 N): both
     # sit inside the model barrier's own conservative set; RaCBF's tightening is 1.25 N with the
-    # per-parameter Gamma. See docs/method.md §8.
-    assert s["gpracbf"]["constrained_mean_margin_N"] < s["gpcbf"]["constrained_mean_margin_N"]
+    # per-parameter Gamma. See docs/method.md §8. The gap must be resolved by the computation:
+    # larger than three standard errors of the difference of the two means (batch means over
+    # the constrained steps, which are correlated in time) plus the solver's tolerance.
+    _, out = case2
+    f_limit = load_config("paper_case2").f_limit
+    means, errors = {}, {}
+    for name in ("gpcbf", "gpracbf"):
+        tr = np.load(out / name / "trajectory.npz")
+        margin = tr["margin"][tr["f_des"] < f_limit]
+        batches = np.array([b.mean() for b in np.array_split(margin, 20)])
+        means[name], errors[name] = float(margin.mean()), float(batches.std(ddof=1) / 20 ** 0.5)
+        assert means[name] == pytest.approx(s[name]["constrained_mean_margin_N"], rel=1e-12)
+    gap = means["gpcbf"] - means["gpracbf"]
+    tolerance = 3.0 * float(np.hypot(errors["gpcbf"], errors["gpracbf"])) + SOLVER_TOL_N
+    assert gap > tolerance, (means, errors)
 
 
 def test_case2_acbf_presses_and_violates_only_when_perturbed(case2, tmp_path):
@@ -76,7 +99,7 @@ def test_case2_acbf_presses_and_violates_only_when_perturbed(case2, tmp_path):
         out = tmp_path / over[0].split("=")[0]
         run_scenario(load_config("paper_case2", over), ["acbf"], out)
         perturbed = json.loads((out / "summary.json").read_text())["filters"]["acbf"]
-        assert perturbed["status"] == "violating" and perturbed["violations"] > 100, over
+        assert perturbed["status"] == "violated" and perturbed["violations"] > 100, over
 
 
 def test_case2_model_barrier_is_conservative_for_cbf_and_racbf(case2):

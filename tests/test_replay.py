@@ -109,7 +109,9 @@ def test_load_round_trip(tmp_path, trajectory):
     loaded = load_replay_trajectory(path)
     arrays = {"t", "q", "p_tcp", "f_true", "margin", "normal", "plane_point", "f_limit"}
     assert set(loaded) == arrays | {"arm", "robot", "urdf", "joint_names", "package_dirs",
-                                    "filter", "scenario"}
+                                    "filter", "scenario", "frame", "workpieces", "normal_true",
+                                    "tool"}
+    assert loaded["workpieces"] is None and loaded["normal_true"] is None  # a plane run
     for key in arrays:
         np.testing.assert_allclose(loaded[key], trajectory[key])
     # a file without the arm's names (version 0.1) is the Panda

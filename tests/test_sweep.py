@@ -91,12 +91,24 @@ def test_a_list_item_can_be_varied():
 def test_bundled_studies_are_valid():
     from robot_safety.config import load_config
 
-    for name, runs in (("surfaces_1d", 200), ("surfaces_arm", 50), ("baselines", 200)):
+    studies = {}
+    for name, runs in (("surfaces_1d", 200), ("surfaces_arm", 72), ("baselines", 600),
+                       ("baselines_arm", 216), ("surfaces_mujoco", 72)):
         cfg = load_config(name)
         vary = parse_vary(cfg.sweep.vary)
         assert cfg.sweep.runs == runs and len(vary) >= 4
-        validate_study(Study(name, (), tuple((k, str(d)) for k, d in vary.items()),
-                             tuple(cfg.filters), cfg.sweep.seed, cfg.sweep.runs))
+        studies[name] = Study(name, (), tuple((k, str(d)) for k, d in vary.items()),
+                              tuple(cfg.filters), cfg.sweep.seed, cfg.sweep.runs)
+        validate_study(studies[name])
+    # the baselines' studies draw the same parts as the surfaces' in the runs they share (their
+    # certified filters run there): the same values and noise seed, the margins added
+    for base, surfaces, shared in (("baselines", "surfaces_1d", 200),
+                                   ("baselines_arm", "surfaces_arm", 72)):
+        for i in (0, 1, shared - 1):
+            v_base, seed_base = sample_run(studies[base], i)
+            v_surf, seed_surf = sample_run(studies[surfaces], i)
+            assert seed_base == seed_surf
+            assert {k: v for k, v in v_base.items() if not k.startswith("baselines.")} == v_surf
 
 
 def test_sampling_depends_on_seed_and_run_only():
@@ -213,6 +225,11 @@ def test_a_sweep_on_ray_resumes_to_the_same_result(tmp_path):
                              str(entry["violating_runs"]), f"{entry['p_violation']:.3f}",
                              f"[{lo:.3f}, {hi:.3f}]"]
     assert page.count("data:image/png;base64,") == 3
+    # which machine ran each row: the host name, from inside the Ray task
+    import socket
+
+    assert {r["node"] for r in rows} == {socket.gethostname()}
+    assert f"<dt>node</dt><dd>{socket.gethostname()}</dd>" in page
     for png in ("p_violation.png", "vs_parameters.png", "distributions.png"):
         assert (tmp_path / "whole" / "plots" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the sampled values in the file are the study's
@@ -390,29 +407,41 @@ def test_a_second_sweep_into_a_busy_folder_is_refused_and_copies_count_once(tmp_
 
 def test_sigterm_interrupts_a_sweep_cleanly_and_it_resumes(tmp_path):
     """SIGTERM acts as Ctrl-C (Ray's own handler would exit with a stack dump): one line,
-    exit 130, the finished rows kept, nothing of the local Ray left, and the rerun completes."""
+    exit 130, the finished rows kept, nothing of the local Ray left, and the rerun completes.
+
+    Every row written prints one progress line "k/12 rows" (6 runs x 2 filters), after the
+    row is on disk and before the stop is read: the rows kept are exactly the last k, and the
+    rerun runs exactly the 12 - k others."""
     pytest.importorskip("ray")
     import signal
     import time
 
-    from _procs import session_processes
+    from _procs import read_until, session_processes
 
     out = tmp_path / "s"
+    runs, filters = 6, ("cbf", "gpracbf")
+    total = runs * len(filters)
     cmd = [sys.executable, "-m", "robot_safety", "sweep", "paper_case2", "--filters",
-           "cbf,gpracbf", "--runs", "6", "--set", "sim.duration=2", "--workers", "1", "--out",
-           str(out)]
+           ",".join(filters), "--runs", str(runs), "--set", "sim.duration=2", "--workers", "1",
+           "--out", str(out)]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
-    deadline = time.time() + 180
-    while time.time() < deadline and len(_rows(out) if (out / "runs.csv").exists() else []) < 2:
-        time.sleep(0.1)
+    try:  # the readiness signal: the second row's progress line
+        lines = read_until(p, rf"\] 2/{total} rows", timeout=300)
+    except AssertionError:
+        p.send_signal(signal.SIGTERM)
+        p.communicate(timeout=120)
+        raise
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     assert err.strip().splitlines()[-1].startswith("robot-safety: interrupted; the finished runs")
     assert "SIGTERM received" not in err and "Traceback" not in err
+    counts = [int(m.group(1)) for line in [*lines, *err.splitlines()]
+              for m in [re.search(rf"\] (\d+)/{total} rows", line)] if m]
     kept = len(_rows(out))
-    assert 2 <= kept < 12
+    assert counts == list(range(1, kept + 1)), counts  # one line per row, in order
+    assert 2 <= kept < total, f"{kept} rows: the sweep ended before the signal; lengthen it"
     for _ in range(100):  # the local Ray ends with the command
         if not session_processes(p.pid):
             break
@@ -420,7 +449,9 @@ def test_sigterm_interrupts_a_sweep_cleanly_and_it_resumes(tmp_path):
     assert session_processes(p.pid) == []
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert len(_rows(out)) == 12 and len({(x["run"], x["filter"]) for x in _rows(out)}) == 12
+    assert len(_rows(out)) == total and len({(x["run"], x["filter"]) for x in _rows(out)}) == total
+    again = [int(m.group(1)) for m in re.finditer(rf"\] (\d+)/{total} rows", r.stderr)]
+    assert again == list(range(kept + 1, total + 1)), again  # only the missing rows ran
 
 
 def test_a_torn_runs_csv_resumes_to_the_same_sweep_json(tmp_path, capsys):
@@ -456,6 +487,21 @@ def test_a_torn_runs_csv_resumes_to_the_same_sweep_json(tmp_path, capsys):
                                    + "\n", encoding="utf-8")
     with pytest.raises(InputError, match=r"runs.csv line 3: run = 'cbf' is not an integer"):
         read_rows(torn / "runs.csv", s)
+    # a runs.csv of 0.1.0 (none of the later columns: node, fallback_steps, bound_miss_rate) is
+    # read and resumed in its own columns
+    legacy = tmp_path / "legacy"
+    shutil.copytree(tmp_path / "whole", legacy)
+    table = list(csv.reader((legacy / "runs.csv").read_text(encoding="utf-8").splitlines()))
+    node = table[0].index("node")
+    assert table[0][node:node + 3] == ["node", "fallback_steps", "bound_miss_rate"]
+    old = [row[:node] for row in table]
+    with (legacy / "runs.csv").open("w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerows(old[:-1])  # the last run is missing
+    assert run_sweep(s, legacy, workers=1) == whole
+    table = list(csv.reader((legacy / "runs.csv").read_text(encoding="utf-8").splitlines()))
+    assert table[0] == old[0] and len(table) == len(old)
+    assert all(len(row) == len(old[0]) for row in table)
+    assert {r["node"] for r in read_rows(legacy / "runs.csv", s)} == {""}
     r = subprocess.run([sys.executable, "-m", "robot_safety", "sweep", "paper_case2", "--filters",
                         "cbf", "--runs", "3", "--seed", "1", "--set", "sim.duration=0.4",
                         "--vary", "contact.true.n=uniform(0.9, 1.5)", "--out", str(torn)],
@@ -535,3 +581,34 @@ def test_a_local_sweep_starts_its_own_ray_beside_another_instance(tmp_path):
         end_session(head.pid)  # the head's processes, and only them
         shutil.rmtree(ray_dir, ignore_errors=True)
     assert session_processes(head.pid) == []
+
+
+def test_the_sweep_progress_line_says_the_time_left_for_the_whole_sweep():
+    from robot_safety.sweep import sweep_progress
+
+    # resumed with 2 rows on disk: 3 of this command's 12 done in a minute, 9 to go
+    assert sweep_progress(3, 12, 2, 1, 60.0) == ("5/14 rows (3.0/min), sweep ~3 min 00 s "
+                                                 "left, violating so far 1")
+    assert sweep_progress(12, 12, 0, 0, 30.0).endswith("sweep <1 s left, violating so far 0")
+
+
+@pytest.mark.browser
+def test_the_sweep_table_fits_a_1400px_window(tmp_path):
+    """Long verdict badges wrap inside the filter cell: the table never scrolls sideways."""
+    from _browser import table_overflow
+
+    from robot_safety.sweep_report import write_sweep_report
+
+    names = ("none", "cbf", "acbf", "racbf", "gpcbf", "gpracbf")
+    s = study(filters=names, runs=4, vary=(("contact.true.n", "uniform(0.9, 1.5)"),))
+    rows = [{"run": i, "filter": f, "contact.true.n": 1.0 + 0.1 * i, "completed": "True",
+             "diverged": "False", "violations_all_episodes": int(f == "none"),
+             "max_violation_all_episodes_N": 4.321 if f == "none" else 0.0,
+             "constrained_mean_margin_N": -3.456 if f == "none" else 0.1234,
+             "status": "no-contact" if f == "acbf" else ("violated" if f == "none" else "safe"),
+             "time_s": 0.1, "node": "a-rather-long-host-name.example"}
+            for i in range(4) for f in names]
+    page = write_sweep_report(json.loads(json.dumps(statistics(rows, s))), rows, tmp_path)
+    assert "no verdict: no valid run; 4 of 4 runs never pressed" in page.read_text()
+    overflow = table_overflow(page, tmp_path)
+    assert overflow and all(v <= 0 for v in overflow), overflow

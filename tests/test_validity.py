@@ -82,7 +82,7 @@ def test_a_run_that_never_pressed_is_no_contact_never_safe_never_best(tmp_path, 
     for name, e in filters.items():
         assert e["contact_threshold_N"] > 0.0
         if name in pressing:
-            assert e["contact_made"] is True and safety_status(e) == "violating", name
+            assert e["contact_made"] is True and safety_status(e) == "violated", name
         else:
             assert e["contact_made"] is False and e["status"] == "no-contact", name
             assert safety_status(e) == "no-contact"

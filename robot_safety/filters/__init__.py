@@ -1,15 +1,16 @@
 """Safety filters, by registry name: ``none``, ``cbf``, ``acbf``, ``racbf``, ``gpcbf``, ``gpracbf``.
 
 Each module registers its builder with :func:`~robot_safety.filters.registry.register_filter`
-when imported below; the paper's six come first, in the paper's order, then any others in the
-order they registered: the practitioner baselines ``clip``, ``saturate`` and ``energy_tank``
-(docs/method.md §14).
+when imported below (this package is :data:`~robot_safety.registry.FILTERS`' provider). The
+registry lists the paper's six first, in the paper's order, then the practitioner baselines
+``clip``, ``saturate`` and ``energy_tank`` (docs/method.md §14), then any others in the order
+they registered.
 """
 
 from __future__ import annotations
 
 from robot_safety.checks import filter_arguments
-from robot_safety.config import PAPER_FILTERS, ScenarioConfig
+from robot_safety.config import ScenarioConfig
 from robot_safety.filters.acbf import ACBF, SMIDSettings
 from robot_safety.filters.base import BarrierFilter, FilterOutput, SafetyFilter, StepRecord
 from robot_safety.filters.cbf import CBF
@@ -27,11 +28,9 @@ from robot_safety.filters.registry import (
     filter_names,
     register_filter,
 )
+from robot_safety.filters.safeguard import Mode, Safeguard
 from robot_safety.filters.saturate import CommandSaturation
-
-_ORDER = (*PAPER_FILTERS, "clip", "saturate", "energy_tank")  # then any others, as registered
-for _name in sorted(FILTERS, key=lambda n: (_ORDER + tuple(FILTERS)).index(n)):
-    FILTERS[_name] = FILTERS.pop(_name)
+from robot_safety.sensors import SensorModel
 
 
 def make_filter(name: str, cfg: ScenarioConfig, mass: float,
@@ -51,11 +50,29 @@ def make_filter(name: str, cfg: ScenarioConfig, mass: float,
     check_filter_name(name, "filter")
     mass, axis_noise_std, force_noise_std = filter_arguments(cfg, mass, axis_noise_std,
                                                              force_noise_std)
-    return FILTERS[name].build(FilterContext(cfg, mass, axis_noise_std, force_noise_std))
+    filt = FILTERS[name](FilterContext(cfg, mass, axis_noise_std, force_noise_std))
+    if filt.learns and cfg.fallback.enabled:
+        filt.safeguard = make_safeguard(cfg, mass, force_noise_std,
+                                        certified=filt.barrier_name == "force_bound")
+    return filt
+
+
+def make_safeguard(cfg: ScenarioConfig, mass: float, force_noise_std: float,
+                   certified: bool) -> Safeguard:
+    """The monitor and fallback of a learning filter (``fallback`` and ``sensor`` sections).
+
+    A certified filter's bound is compared with the sensor through the sensor's own low-pass
+    and delay (``sensor.force_lowpass_hz``, ``sensor.force_delay_steps``).
+    """
+    sensor = SensorModel(cfg.sensor.force_lowpass_hz, cfg.sensor.force_delay_steps,
+                         cfg.sim.dt) if certified else None
+    return Safeguard(cfg.f_limit, force_noise_std, cfg.fallback, cfg.filter.u_min, mass,
+                     certified, sensor, cfg.sim.dt)
 
 
 __all__ = ["ACBF", "CBF", "GPCBF", "GPRaCBF", "RaCBF", "BarrierFilter", "CommandSaturation",
            "EnergyTank", "FilterOutput", "FilterContext", "ForceBoundFilter", "ForceBoundGPCBF",
-           "ForceBoundGPRaCBF", "GPResidual", "ReferenceClip", "SMIDSettings", "SafetyFilter",
-           "StepRecord", "FILTERS", "check_filter_name", "filter_names", "make_filter",
+           "ForceBoundGPRaCBF", "GPResidual", "Mode", "ReferenceClip", "SMIDSettings",
+           "Safeguard", "SafetyFilter", "StepRecord", "FILTERS", "check_filter_name",
+           "filter_names", "make_filter", "make_safeguard",
            "register_filter"]

@@ -53,12 +53,12 @@ class ACBF(BarrierFilter):
         """``theta_hat - P Gamma (dh/dtheta)^T`` (eq. 12 with the projection's ``P``)."""
         return self.estimator.lam(terms.dh_dtheta, terms.lF)
 
-    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+    def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Solve the QP; collect contact samples for set-membership identification."""
         if self.smid is not None and meas.x > 0.0:
             self._smid_phi.append((meas.x, meas.xdot))
             self._smid_f.append(meas.f)
-        return super().filter(meas, u_nom)
+        return super().solve(meas, u_nom)
 
     def after_step(self, dt: float) -> None:
         """Update law (26) at the state of the step just taken, then projection; SMID."""

@@ -11,16 +11,15 @@ Adding a filter needs a subclass, not a change to the simulation loop.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from robot_safety.barrier import BarrierTerms, ContactForceBarrier
 from robot_safety.filters.registry import FilterContext, register_filter
+from robot_safety.filters.safeguard import Mode, Safeguard
 from robot_safety.plants.base import AxisState
 from robot_safety.solvers import ScalarSafetyProblem, SolverFn, make_solver
 from robot_safety.solvers.problem import finalize
@@ -46,7 +45,11 @@ class FilterOutput:
         gp_sigma: GP standard deviation at ``(s, u)`` (0 without a GP).
         status: solver status text.
         f_bound: the filter's certified lower bound of the force at the measured state [N]
-            (NaN for filters that certify none); the learning loop checks it against the sensor.
+            (NaN for filters that certify none); its safeguard checks it against the sensor.
+        f_bound_noise: the std-dev of ``f_bound`` that the measured state's noise causes [N]
+            (the safeguard's contradiction tests widen by it).
+        mode: the safeguard's state (0 the filter's own command, 1 retract, 2 hold; see
+            :mod:`robot_safety.filters.safeguard`).
     """
 
     u: float
@@ -57,36 +60,8 @@ class FilterOutput:
     gp_sigma: float = 0.0
     status: str = "pass-through"
     f_bound: float = math.nan
-
-
-FilterFn = Callable[["SafetyFilter", AxisState, float], FilterOutput]
-
-
-def guarded_filter(step: FilterFn) -> FilterFn:
-    """``step`` with a guard: an unusable input or result gives a flagged, most-safe output.
-
-    A non-finite (or non-numeric) state or ``u_nom``, arithmetic that overflows, or a result
-    whose command is non-finite or whose barrier is infinite, returns ``feasible=False``, a
-    ``status`` saying why and :meth:`SafetyFilter.safest_input`: never a silent pass, never an
-    exception from the arithmetic of a filter step.
-    """
-    @functools.wraps(step)
-    def guarded(self: SafetyFilter, meas: AxisState, u_nom: float) -> FilterOutput:
-        problem = _unusable(meas, u_nom)
-        if problem is None:
-            try:
-                out = step(self, meas, u_nom)
-            except (ArithmeticError, ValueError) as exc:  # overflow of a huge state
-                problem = f"arithmetic failed on this state ({type(exc).__name__}: {exc})"
-            else:
-                if math.isfinite(out.u) and not (math.isinf(out.h)
-                                                 or math.isinf(out.constraint)):
-                    return out
-                problem = (f"the step's result is not finite (u = {out.u:.3g}, h = "
-                           f"{out.h:.3g}, constraint = {out.constraint:.3g})")
-        return FilterOutput(u=self.safest_input(), feasible=False, h=math.nan,
-                            constraint=math.nan, status=f"unusable input: {problem}")
-    return guarded
+    f_bound_noise: float = 0.0
+    mode: int = 0
 
 
 def _unusable(meas: AxisState, u_nom: float) -> str | None:
@@ -110,6 +85,7 @@ class StepRecord:
         u: the command applied [N].
         s_true, f_true: the TRUE state and force, known only in simulation; used only by the
             paper's oracle data (``gp.data = "oracle"``).
+        mode: the filter's safeguard state at the step (``FilterOutput.mode``).
     """
 
     s_meas: np.ndarray
@@ -117,15 +93,22 @@ class StepRecord:
     u: float
     s_true: np.ndarray | None = None
     f_true: float | None = None
+    mode: int = 0
 
     @classmethod
-    def measured(cls, meas: AxisState, u: float) -> StepRecord:
+    def measured(cls, meas: AxisState, u: float, mode: int = 0) -> StepRecord:
         """A record of what a real controller has: the measurement and the applied command."""
-        return cls(np.array([meas.x, meas.xdot]), float(meas.f), float(u))
+        return cls(np.array([meas.x, meas.xdot]), float(meas.f), float(u), mode=int(mode))
 
 
 class SafetyFilter:
-    """Base class: pass-through (the ``none`` filter) plus the hooks the simulation loop calls.
+    """Base class: pass-through (the ``none`` filter) plus the hooks the control loop calls.
+
+    :meth:`filter` is the step a loop calls: it conditions the measurement (:meth:`sense`),
+    solves the filter's own safety problem (:meth:`solve`, what a subclass provides) and, for a
+    filter with a :class:`~robot_safety.filters.safeguard.Safeguard`, lets the safeguard test
+    the reading and the filter's assumptions (:meth:`check_assumptions`) and take over with
+    its fallback when they fail.
 
     Attributes:
         name: registry name.
@@ -141,12 +124,7 @@ class SafetyFilter:
     learns = False
     adaptive = False
     barrier_name = "model"
-
-    def __init_subclass__(cls, **kwargs: object) -> None:
-        """Every filter's :meth:`filter` is guarded (:func:`guarded_filter`)."""
-        super().__init_subclass__(**kwargs)
-        if "filter" in cls.__dict__:
-            cls.filter = guarded_filter(cls.__dict__["filter"])  # type: ignore[method-assign,assignment]
+    safeguard: Safeguard | None = None
 
     def __init__(self, barrier: ContactForceBarrier | None, theta0: np.ndarray) -> None:
         self.barrier = barrier
@@ -160,7 +138,9 @@ class SafetyFilter:
         return self.theta0
 
     def reset_episode(self) -> None:
-        """Called before every episode."""
+        """Called before every episode (the safeguard hands control back to the filter)."""
+        if self.safeguard is not None:
+            self.safeguard.reset()
 
     def reference(self, f_des: float) -> float:
         """The force reference the nominal controller tracks this step [N] (default: ``f_des``).
@@ -179,11 +159,78 @@ class SafetyFilter:
         return float(getattr(self, "u_min", 0.0))
 
     def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
-        """Map ``u_nom`` to the command to apply."""
+        """Map ``u_nom`` [N] to the command to apply, the safeguard's fallback included.
+
+        Guarded: a non-finite (or non-numeric) state or ``u_nom``, arithmetic that overflows,
+        or a result whose command is non-finite or whose barrier is infinite, returns
+        ``feasible=False``, a ``status`` saying why and :meth:`safest_input` — never a silent
+        pass, never an exception from the arithmetic of a filter step.
+        """
+        problem = _unusable(meas, u_nom)
+        if problem is None:
+            try:
+                out = self._step(meas, u_nom)
+            except (ArithmeticError, ValueError) as exc:  # overflow of a huge state
+                problem = f"arithmetic failed on this state ({type(exc).__name__}: {exc})"
+            else:
+                if math.isfinite(out.u) and not (math.isinf(out.h)
+                                                 or math.isinf(out.constraint)):
+                    return out
+                problem = (f"the step's result is not finite (u = {out.u:.3g}, h = "
+                           f"{out.h:.3g}, constraint = {out.constraint:.3g})")
+        return FilterOutput(u=self.safest_input(), feasible=False, h=math.nan,
+                            constraint=math.nan, status=f"unusable input: {problem}")
+
+    def _step(self, meas: AxisState, u_nom: float) -> FilterOutput:
+        """:meth:`filter` on a usable input: sense, solve, the safeguard's test and fallback."""
+        meas = self.sense(meas)
+        out = self.solve(meas, u_nom)
+        guard = self.safeguard
+        if guard is None:
+            self.observe(meas, out)
+            return out
+        trigger = guard.trigger(meas.f, out.f_bound, self.check_assumptions(meas, out),
+                                out.f_bound_noise)
+        u, mode = guard.command(out.u, meas.xdot, trigger, u_nom)
+        if guard.wants_relearn() and self.relearn_online(meas):
+            guard.resume()
+            out = self.solve(meas, u_nom)
+            mode = Mode.NORMAL
+        if mode != Mode.NORMAL:
+            out.u, out.mode = u, int(mode)
+            out.status = f"fallback {mode.name.lower()}"
+        self.observe(meas, out)
+        return out
+
+    def observe(self, meas: AxisState, out: FilterOutput) -> None:
+        """What the step applied (after the safeguard): for a filter that learns online."""
+
+    def relearn_online(self, meas: AxisState) -> bool:
+        """Re-fit on this episode's data while the safeguard holds; True to take over again.
+
+        A filter that cannot learn within an episode returns False (the default): it holds
+        until the next episode.
+        """
+        return False
+
+    def sense(self, meas: AxisState) -> AxisState:
+        """The measurement the filter works on (e.g. a tared force); as given by default."""
+        return meas
+
+    def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
+        """The filter's own command for ``u_nom`` (pass-through here)."""
         if self.barrier is None:
             return FilterOutput(u=u_nom, feasible=True, h=math.nan, constraint=math.nan)
         h = self.barrier.value(meas.x, meas.xdot, meas.f, self.theta_hat)
         return FilterOutput(u=u_nom, feasible=True, h=h, constraint=h)
+
+    def check_assumptions(self, meas: AxisState, out: FilterOutput) -> str | None:
+        """A failed online check of the filter's assumptions at this step, or None."""
+        return None
+
+    def fallback_stats(self) -> dict[str, object]:
+        """The safeguard's totals (none without one)."""
+        return {} if self.safeguard is None else self.safeguard.stats()
 
     def after_step(self, dt: float) -> None:
         """Called after the plant advanced one step (adaptation)."""
@@ -208,9 +255,6 @@ class SafetyFilter:
     def arrays(self) -> dict[str, np.ndarray]:
         """Filter-specific arrays for ``trajectory.npz`` (e.g. a GP posterior slice)."""
         return {}
-
-
-SafetyFilter.filter = guarded_filter(SafetyFilter.filter)  # type: ignore[method-assign,assignment]
 
 
 class BarrierFilter(SafetyFilter):
@@ -284,7 +328,7 @@ class BarrierFilter(SafetyFilter):
             raise RuntimeError(f"{self.name}: no step filtered yet")
         return self._terms
 
-    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+    def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
         prob, terms, mean = self.compose(meas, u_nom)
         self._terms = terms

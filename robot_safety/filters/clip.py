@@ -65,9 +65,9 @@ class ReferenceClip(SafetyFilter):
         self._slack = f_ref - self.f_ref_bound
         return f_ref
 
-    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+    def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Pass ``u_nom`` through (the reference carries the limit)."""
-        out = super().filter(meas, u_nom)
+        out = super().solve(meas, u_nom)
         out.constraint = self._slack
         return out
 

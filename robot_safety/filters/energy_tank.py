@@ -171,7 +171,7 @@ class EnergyTank(SafetyFilter):
         lo2, hi2 = _sublevel(dt / m, meas.xdot + meas.f * dt / m, self.alpha * h)
         return max(lo1, lo2), min(hi1, hi2)
 
-    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+    def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Book the last step's work, then the command nearest ``u_nom`` the tank admits."""
         if self._held is not None:
             u_prev, xdot_prev = self._held
@@ -188,7 +188,7 @@ class EnergyTank(SafetyFilter):
         limited = u != u_nom
         self._limited += int(limited)
         self._held = (u, meas.xdot)
-        out = super().filter(meas, u)
+        out = super().solve(meas, u)
         h = self.reserve
         out.feasible = feasible
         out.constraint = min(max(h, 0.0) - self.predicted_work(meas, u),

@@ -1,6 +1,6 @@
 """GPCBF and GPRaCBF on a certified lower bound of the TRUE contact force (beyond the paper).
 
-``filter.barrier = "force_bound"``. The barrier is ``h_0 = l(x) - f_limit`` with ``l`` the
+``filter.barrier = "force_bound"``. The barrier is ``h_0 = l(x') - f_limit`` with ``l`` the
 high-probability lower bound of :mod:`robot_safety.force_bound`; the filter enforces the
 exponential CBF ``psi_dot + alpha_2 psi >= 0`` with ``psi = h_0 + h_0' xdot / alpha_1``. Along the
 contact axis ``xddot = (u + f_meas) / m + w(s, u)``: the force is measured, and ``w`` is what the
@@ -14,26 +14,49 @@ GPCBF keeps the trend at the model ``theta_0``. GPRaCBF adapts it within the pri
 ``Theta``: after every episode ``theta_hat`` is the maximum-likelihood Kelvin-Voigt trend
 within ``Theta`` (generalised least squares under the GP's covariance, fitted jointly with the
 amplitudes), and the GP learns what the adapted trend leaves (the parametric part taken by
-adaptation, the rest by the GP: Remark 4.1's split, with ``Theta`` as the robust prior). Both
-learn episodically; an episode stops when the force sensor contradicts the bound (before the
-TRUE force can cross the limit).
+adaptation, the rest by the GP: Remark 4.1's split, with ``Theta`` as the robust prior).
+
+What the guarantee assumes is checked on the running system (docs/method.md §14):
+
+* **where the surface is**: the bound lives on ``x' = x + shift``, ``x`` the penetration of
+  the surface the controller believes in. Before any data ``shift`` is
+  ``force_bound.surface_uncertainty`` (the surface may be that much closer); afterwards it is
+  the contact onset the force samples show, with its uncertainty. A force seen where even
+  ``x'`` says free space fails the check;
+* **how far the bound is trusted**: at full speed only up to ``force_bound.explore_margin``
+  beyond the deepest force sample; past that (and on first contact) a speed envelope brakes
+  the tool to ``force_bound.explore_speed``, so that a bound the data then contradict is
+  caught before the force can run away;
+* **the damping**: ``alpha_1 <= |h_0'| / b`` with ``b`` the upper confidence estimate of the
+  surface's damping from the force samples (``force_bound.damping_bound`` before any);
+* **the sensor**: its bias tared in free space at the start of every episode
+  (``sensor.tare_steps``), its low-pass and delay applied to the states the force samples
+  are paired with (the force of a linear law through a linear filter is the law of the
+  filtered state);
+* **the bound itself**: the safeguard compares the sensor with it every step
+  (:mod:`robot_safety.filters.safeguard`) and takes over when they disagree.
 """
 
 from __future__ import annotations
 
+import bisect
 import copy
 import logging
 import math
+from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
 from robot_safety.config import ForceBoundConfig
 from robot_safety.filters.base import FilterOutput, SafetyFilter, StepRecord
+from robot_safety.filters.safeguard import Mode
 from robot_safety.filters.windows import held_mean, trapezoid_mean
-from robot_safety.force_bound import ForceLowerBound, HOCBFTerms, static_values
+from robot_safety.force_bound import ForceLowerBound, HOCBFTerms
 from robot_safety.gp import ADPGaussianProcess
 from robot_safety.gp.varying import FitGrid, StiffnessSlice, VaryingCoefficientGP
 from robot_safety.plants.base import AxisState
+from robot_safety.sensors import SensorModel
 from robot_safety.solvers import ScalarSafetyProblem, SolverFn, make_solver
 from robot_safety.solvers.problem import finalize
 
@@ -42,9 +65,26 @@ log = logging.getLogger(__name__)
 #: Amplitude factors of the acceleration GP's likelihood grid (relative to its prior).
 ACCEL_AMPLITUDE_FACTORS: np.ndarray = np.geomspace(0.1, 10.0, 9)
 
-
 #: Half width [steps] of the neighbourhood whose mean state ranks the force samples.
 SELECTION_HALF_WINDOW: int = 5
+
+#: Noise std-devs of the force beyond which a sample is surely in contact (the onset's test).
+ONSET_SIGMAS: float = 4.0
+
+#: Consecutive samples beyond that level that make an onset (a spike is not one).
+ONSET_RUN: int = 5
+
+#: Largest force [N] of the samples the contact onset is fitted on (near the onset).
+ONSET_FIT_FORCE: float = 2.0
+
+#: A windowed acceleration residual beyond this many prior std-devs is not learned.
+ACCEL_OUTLIER: float = 10.0
+
+#: Smallest input gain of the axis model, as a fraction of ``1 / m``.
+MIN_INPUT_GAIN: float = 0.5
+
+#: Confidence (std-devs) of the onset's and the damping's estimates.
+ESTIMATE_SIGMAS: float = 3.0
 
 
 def neighbour_mean(S: np.ndarray, half: int) -> np.ndarray:
@@ -66,6 +106,93 @@ def neighbour_mean(S: np.ndarray, half: int) -> np.ndarray:
     return out
 
 
+def sensed(S: np.ndarray, sensor: SensorModel | None) -> np.ndarray:
+    """The rows of ``S`` (N, d) passed through the sensor's dynamics, column by column."""
+    if sensor is None or sensor.identity or len(S) == 0:
+        return S
+    out = np.empty_like(S)
+    for j in range(S.shape[1]):
+        sensor.reset(float(S[0, j]))
+        out[:, j] = [sensor(float(v)) for v in S[:, j]]
+    return out
+
+
+def contact_onset(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.ndarray,
+                  noise_std: float, sigma_x: float) -> tuple[float, float] | None:
+    """Where contact starts along ``x`` (believed coordinates) and that estimate's std [m].
+
+    The samples ``(x, f)`` (N,) of an episode in order, ``x`` smoothed, ``f`` tared, with the
+    rate ``xdot`` and which samples may be used (``usable``: not in the fallback's
+    retraction). A contact is :data:`ONSET_RUN` consecutive samples beyond
+    :data:`ONSET_SIGMAS` noise std-devs, entered from as many free samples further out (an
+    approach from free space); the line through that approach's samples up to
+    :data:`ONSET_FIT_FORCE` crosses zero force at the onset (exact for Kelvin-Voigt; a
+    softening law's onset looks later than it is), never after the first contact sample.
+    None without such an approach.
+    """
+    level = -ONSET_SIGMAS * max(noise_std, 1e-6)
+    pressed = (f < level) & usable
+    run = np.convolve(pressed.astype(int), np.ones(ONSET_RUN, dtype=int), mode="valid")
+    starts = np.flatnonzero(run == ONSET_RUN)
+    if not len(starts):
+        return None
+    first = int(starts[0])
+    # an approach from free space: free samples right before the contact, further out
+    before = slice(max(first - ONSET_RUN, 0), first)
+    if (first < ONSET_RUN or np.any(f[before] < level) or not np.all(usable[before])
+            or not float(np.max(x[before])) <= float(x[first])):
+        return None
+    stop = first
+    while stop < len(f) and pressed[stop] and f[stop] > -ONSET_FIT_FORCE and xdot[stop] > 0.0:
+        stop += 1
+    xs, fs, vs = x[first:stop], f[first:stop], xdot[first:stop]
+    x_first = float(x[first])
+    if len(xs) < 4 or float(np.ptp(xs)) <= 0.0:
+        return x_first, float(sigma_x)
+    # f = -k (x - x0) - b xdot: with the rate when it varies enough to tell damping from
+    # the onset (a press at one speed cannot), else the line in x alone
+    cols = [xs, np.ones_like(xs)]
+    if float(np.std(vs)) > 0.2 * abs(float(np.mean(vs))):
+        cols.append(vs)
+    A = np.column_stack(cols)
+    coef, *_ = np.linalg.lstsq(A, fs, rcond=None)
+    slope, intercept = float(coef[0]), float(coef[1])
+    resid = fs - A @ coef
+    s2 = float(resid @ resid) / max(len(xs) - A.shape[1], 1)
+    cov = s2 * np.linalg.pinv(A.T @ A)
+    if not slope < -3.0 * math.sqrt(max(float(cov[0, 0]), 0.0)):  # no clear rise: no line
+        return x_first, float(sigma_x)
+    # the onset lies before the first contact sample, by no more than the fit's own span
+    span = float(np.ptp(xs))
+    x0 = min(max(-intercept / slope, x_first - 2.0 * span), x_first)
+    cov = cov[:2, :2]
+    g = np.array([intercept / slope**2, -1.0 / slope])  # x0 = -c / a: the delta method
+    sd = math.sqrt(max(float(g @ cov @ g), 0.0) + sigma_x**2)
+    return x0, sd
+
+
+@dataclass(frozen=True)
+class Assumption:
+    """One assumption of the guarantee, as the running filter found it.
+
+    Attributes:
+        name: what is assumed.
+        held: whether the checks found it true (``None``: it could not be checked).
+        detail: what was measured.
+        action: what the filter did about it.
+    """
+
+    name: str
+    held: bool | None
+    detail: str
+    action: str
+
+    def to_dict(self) -> dict[str, object]:
+        """Its ``assumptions`` entry in ``summary.json``."""
+        return {"name": self.name, "held": self.held, "detail": self.detail,
+                "action": self.action}
+
+
 class ForceBoundFilter(SafetyFilter):
     """Exponential CBF on the force lower bound with the acceleration-residual cone.
 
@@ -85,6 +212,10 @@ class ForceBoundFilter(SafetyFilter):
             effect as per-sample noise.
         force_noise_std: the force sensor's noise [N]; the residual GP's sample noise is at
             least this (``max(force_bound.noise_std, force_noise_std)``).
+        sensor: the force sensor's low-pass and delay (``None``: none).
+        tare_steps: free-space samples averaged to tare the force at the start of an episode
+            (0: no tare).
+        dt: control period [s] (the online re-fit's acceleration windows).
     """
 
     is_socp = True
@@ -96,73 +227,326 @@ class ForceBoundFilter(SafetyFilter):
                  u_min: float, u_max: float, solver: str = "auto",
                  theta_box: tuple[np.ndarray, np.ndarray] | None = None,
                  axis_noise_std: tuple[float, float] = (0.0, 0.0),
-                 force_noise_std: float = 0.0) -> None:
+                 force_noise_std: float = 0.0, sensor: SensorModel | None = None,
+                 tare_steps: int = 0, dt: float = 1e-3) -> None:
         super().__init__(None, theta0)
         self.sigma_x, self.sigma_v = float(axis_noise_std[0]), float(axis_noise_std[1])
         if not (self.sigma_x >= 0.0 and self.sigma_v >= 0.0):
             raise ValueError(f"axis_noise_std must be >= 0, got {axis_noise_std}")
         if not f_limit < 0.0 or not mass > 0.0:
             raise ValueError(f"need f_limit < 0 and mass > 0, got {f_limit}, {mass}")
+        if tare_steps < 0 or not dt > 0.0:
+            raise ValueError(f"need tare_steps >= 0 and dt > 0, got {tare_steps}, {dt}")
         self.f_limit, self.mass, self.cfg = float(f_limit), float(mass), cfg
         self.u_min, self.u_max = float(u_min), float(u_max)
         self.alpha1, self.alpha2 = cfg.alpha1, cfg.alpha2
         self._solve: SolverFn = make_solver(solver, True)
         self.theta_box = theta_box
         self.adaptive = theta_box is not None
+        self.force_noise_std = float(force_noise_std)
         self.force_amplitudes = (cfg.amplitude[0], cfg.amplitude[1])
         self.accel_amplitudes = (cfg.accel_amplitude[0], cfg.accel_amplitude[1])
         self.force_gp = VaryingCoefficientGP(np.array(cfg.length_scales), self.force_amplitudes,
-                                             max(cfg.noise_std, float(force_noise_std)))
-        self.bound = ForceLowerBound(self.theta0, self.force_gp, cfg.beta, cfg.stiffness_floor)
+                                             max(cfg.noise_std, self.force_noise_std))
+        self.bound = ForceLowerBound(self.theta0, self.force_gp, cfg.beta, cfg.stiffness_floor,
+                                     cfg.force_floor, self._floor_depth())
         self.accel_gp = ADPGaussianProcess(np.array(cfg.accel_length_scales),
                                            self.accel_amplitudes, cfg.accel_noise_std)
-        # the GP's raw force samples (targets follow the trend)
-        self._force_S = np.zeros((0, 2))
+        self.sensor = sensor
+        self.tare_steps = int(tare_steps)
+        # the force samples: states in the believed coordinates (sensor-aligned), tared forces
+        self._raw_S = np.zeros((0, 2))
         self._force_F = np.zeros(0)
+        self.shift = cfg.surface_uncertainty  # x' = x + shift [m]
+        self.damping = 0.0  # the largest damping alpha_1 is consistent with [N s/m]
+        self.x_trust = 0.0  # full speed up to here (x' coordinates) [m]
+        self.contact_speed = cfg.explore_speed  # the rate a contact may start at [m/s]
         self.learning_status = "learning"
         self._previous: ForceLowerBound | None = None  # the bound before the last learning
+        self._previous_shift = self.shift
+        self._estimates: dict[str, object] = {}
+        # the tare of the current episode
+        self._tare_sum, self._tare_n, self.bias = 0.0, 0, 0.0
+        self.tare_history: list[float | None] = []
+        # free-space readings (x' < 0) for the surface check
+        self._free: deque[float] = deque(maxlen=10)
+        self.surface_events = 0
+        # what the episode applied, for learning online; how much of it is learned
+        self._episode: list[tuple[float, float, float, float, int]] = []
+        self._learned_upto = 0
+        self.online_refits = 0
+        self.damping_ok = True
+        self._felt: float | None = None  # x' where this contact was first felt
+        self._onsets: list[tuple[float, float]] = []  # each approach's onset and its std
+        self._dt = float(dt)
+        self._damping_profile: tuple[list[float], list[float]] = ([0.0], [0.0])
+        self._online_budget = max(1, cfg.points_per_episode // 2)
+        self._settle()
 
     @property
     def theta_hat(self) -> np.ndarray:
         """The trend ``[k, b]`` (adapted between episodes by GPRaCBF)."""
         return self.bound.theta
 
-    # -- one step -------------------------------------------------------------------------
-    def choose_alpha1(self) -> float:
-        """``alpha_1`` for the next episode: as fast as the damping assumption allows.
+    # -- the episode's settings ----------------------------------------------------------
+    def damping_upper_at(self, x: np.ndarray) -> np.ndarray:
+        """The damping's upper confidence value at penetrations ``x'`` (M,) [N s/m].
 
-        The guarantee needs the surface's damping ``b <= |h_0'(x)| / alpha_1``; with the
-        assumed bound ``force_bound.damping_bound`` the largest admissible gain is the bound's
-        smallest slope over the penetrations in play (up to three times the limit force under the
-        prior stiffness, or 1.2 times the deepest sample) divided by it, clipped to
-        ``[alpha1, alpha1_max]``. A stiff surface then gets a fast gain: the force margin that an
-        acceleration uncertainty costs in equilibrium, ``|h_0'| beta_w sigma_w / (alpha_1
+        ``b_trend - m_2 + beta sd_2`` of the damping error ``g_2`` at ``(x', explore_speed)``
+        (:meth:`VaryingCoefficientGP.damping_mean_var`), never below :attr:`prior_damping`.
+        """
+        x = np.asarray(x, dtype=float).reshape(-1)
+        S = np.column_stack([x, np.full_like(x, self.cfg.explore_speed)])
+        m2, v2 = self.force_gp.damping_mean_var(S)
+        upper = np.maximum(float(self.bound.theta[1]) - m2 + self.cfg.beta * np.sqrt(v2), 0.0)
+        return np.where(x <= self._onset_zone(), np.maximum(upper, self.prior_damping), upper)
+
+    def _onset_zone(self) -> float:
+        """``x'`` up to which contact is met at its start: a tenth of the data's depth [m]."""
+        if not len(self._force_F):
+            return math.inf
+        return 0.1 * float(np.max(self.force_gp.S[:, 0]))
+
+    @property
+    def prior_damping(self) -> float:
+        """The prior's upper damping, ``b_0 + beta a_2`` [N s/m]: the floor where contact starts.
+
+        Where contact starts the data only ever raise the damping: met at one approach speed,
+        the force's damping share and the contact onset are the same line's intercept, and an
+        estimate below the prior's there could be that confusion, so it is not taken. Deeper,
+        where the press and its oscillation vary the rate, the data decide.
+        """
+        return float(self.theta0[1]) + self.cfg.beta * self.force_amplitudes[1]
+
+    def damping_at(self, x: float) -> float:
+        """The damping's upper value at ``x'`` from the episode's profile (linear) [N s/m]."""
+        xs, bs = self._damping_profile
+        if x <= xs[0]:
+            return bs[0]
+        if x >= xs[-1]:
+            return bs[-1]
+        i = bisect.bisect_right(xs, x)
+        w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+        return bs[i - 1] + w * (bs[i] - bs[i - 1])
+
+    def choose_alpha1(self) -> float:
+        """``alpha_1`` for the next episode: as fast as the damping allows.
+
+        Along ``xdot > 0`` the TRUE force keeps ``f_c >= l(x') - b(x') xdot``, and ``psi >= 0``
+        admits ``xdot <= alpha_1 h_0 / |h_0'|``: the limit holds where ``b xdot <= h_0`` for
+        every admitted rate. That needs ``alpha_1 <= |h_0'(x')| / b(x')`` wherever the speed
+        envelope lets ``b v_max`` exceed ``h_0`` (near the limit; far from it the envelope
+        alone keeps the damping force inside the margin, and at first contact the tool
+        arrives at ``explore_speed``). ``b`` is the damping's upper value
+        (:meth:`damping_upper_at`); the gain is the smallest such ratio over the penetrations
+        in play (up to three times the limit force under the prior stiffness, or 1.2 times the
+        deepest sample; sampled densely up to where the bound reaches the limit, where ``h_0``
+        is small), at most ``alpha1_max``. Below ``force_bound.alpha1``, or for a damping
+        beyond ``force_bound.damping_bound``, the damping check fails (:attr:`damping_ok`): the
+        formulation cannot carry it. A stiff surface gets a fast gain: the force margin that
+        an acceleration uncertainty costs in equilibrium, ``|h_0'| beta_w sigma_w / (alpha_1
         alpha_2)``, would otherwise grow with the stiffness.
         """
         cfg = self.cfg
         kappa0 = self.bound.static(0.0).kappa
         x_max = 3.0 * abs(self.f_limit) / max(kappa0, 1e-9)
         if len(self._force_F):
-            x_max = max(x_max, 1.2 * float(np.max(self._force_S[:, 0])))
-        slopes = [abs(self.bound.static(float(x)).dl) for x in np.linspace(0.0, x_max, 41)]
-        return float(np.clip(min(slopes) / cfg.damping_bound, cfg.alpha1, cfg.alpha1_max))
+            x_max = max(x_max, 1.2 * float(np.max(self.force_gp.S[:, 0])))
+        x = np.linspace(0.0, x_max, 41)
+        b = self.damping_upper_at(x)
+        self._damping_profile = (x.tolist(), b.tolist())
+        self.damping = float(np.max(b))
+        alpha1 = cfg.alpha1_max
+        for xi, bi in zip(x.tolist(), b.tolist(), strict=True):
+            sb = self.bound.static(xi)
+            h0 = sb.value - self.f_limit
+            if h0 > 0.0 and bi * self.speed_envelope(xi, felt=0.0)[0] > h0:
+                alpha1 = min(alpha1, abs(sb.dl) / bi)
+        self.damping_ok = alpha1 >= cfg.alpha1 and self.damping <= cfg.damping_bound
+        return float(max(alpha1, 1e-3))
+
+    def _limit_depth(self, x_max: float) -> float:
+        """``x'`` in ``[0, x_max]`` where the static bound reaches ``f_limit`` (``x_max`` if not).
+
+        The bound falls with ``x'`` (bisection).
+        """
+        value = self.bound.static_value_at
+        if float(value(np.array([x_max]))[0]) > self.f_limit:
+            return x_max
+        lo, hi = 0.0, x_max
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if float(value(np.array([mid]))[0]) > self.f_limit:
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    def trusted_depth(self) -> float:
+        """``x'`` up to which the bound is trusted at full speed [m].
+
+        The deepest force sample's; with ``force_bound.explore_margin`` > 0, where the bound
+        reaches that much force beyond the most negative sample. 0 without samples (nothing in
+        contact is trusted). A margin lets the tool in at full speed where the bound only
+        extrapolates: a stiffer layer there is met at speed.
+        """
+        if not len(self._force_F):
+            return 0.0
+        x_deep = float(np.max(self.force_gp.S[:, 0]))
+        if self.cfg.explore_margin <= 0.0:
+            return max(x_deep, 0.0)
+        target = float(np.min(self._force_F)) - self.cfg.explore_margin
+        lo, hi = 0.0, max(1e-4, 1.5 * float(np.max(self.force_gp.S[:, 0])))
+        for _ in range(60):  # the bound falls with x: grow the bracket, then bisect
+            if float(self.bound.static_value_at(np.array([hi]))[0]) <= target:
+                break
+            lo, hi = hi, 2.0 * hi
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if float(self.bound.static_value_at(np.array([mid]))[0]) > target:
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    def _floor_depth(self) -> float:
+        """``c`` of the force floor: ``force_floor_onset`` over the data's stiffness [m].
+
+        The stiffness is the trend's, or the secant ``|f| / x'`` of the deepest sample if
+        larger: on a stiff part the floor sets in within microns, on a soft one over
+        millimetres.
+        """
+        k = float(self.theta0[0]) if not hasattr(self, "bound") else float(self.bound.theta[0])
+        if len(getattr(self, "_force_F", ())):
+            i = int(np.argmax(self.force_gp.S[:, 0]))
+            x_deep = float(self.force_gp.S[i, 0])
+            if x_deep > 0.0:
+                k = max(k, abs(float(self._force_F[i])) / x_deep)
+        return self.cfg.force_floor_onset / max(k, 1.0)
+
+    def _settle(self) -> None:
+        """The settings that follow from the bound: the floor's depth, the trust, the speeds."""
+        self.bound.set_floor_depth(self._floor_depth())
+        self.x_trust = self.trusted_depth()
+        self.contact_speed = self.choose_contact_speed()
+        self.alpha1 = self.choose_alpha1()
+
+    def choose_contact_speed(self) -> float:
+        """The rate at which a contact may start: ``explore_speed`` before the data know it.
+
+        A contact met at ``v`` overshoots a detection by about ``k v tau + b v`` (§10.5 of
+        docs/method.md: ``tau`` two control periods and the sensor's lag); where the data
+        cover the contact point the filter admits the ``v`` that keeps this within
+        ``force_bound.impact_budget``, with ``k`` the bound's steepest slope over the first
+        tenth of the data's depth and ``b`` the damping's upper value, between
+        ``explore_speed`` and ``max_speed``.
+        """
+        cfg = self.cfg
+        if not len(self._force_F) or cfg.explore_speed >= cfg.max_speed:
+            return cfg.explore_speed
+        x_deep = float(np.max(self.force_gp.S[:, 0]))
+        x = np.linspace(0.0, 0.1 * x_deep, 11)
+        k = max(abs(self.bound.static(float(xi)).dl) for xi in x)
+        lag = self.sensor.lag if self.sensor is not None else 0.0
+        tau = (2.0 + lag) * self._dt
+        b = float(self.damping_upper_at(np.zeros(1))[0])
+        v = cfg.impact_budget / max(k * tau + b, 1e-9)
+        return float(min(max(v, cfg.explore_speed), cfg.max_speed))
 
     def reset_episode(self) -> None:
-        """Choose the episode's ``alpha_1`` (the bound is fixed within an episode)."""
-        self.alpha1 = self.choose_alpha1()
+        """Choose the episode's ``alpha_1`` and trusted depth (the bound is fixed within it)."""
+        super().reset_episode()
+        self._settle()
+        self._tare_sum, self._tare_n, self.bias = 0.0, 0, 0.0
+        self._free.clear()
+        self._episode.clear()
+        self._learned_upto = 0
+        self._felt = None
+        # the points online re-fits may add this episode (half an episode's budget): a long
+        # hold re-fits every fallback.relearn_after, and must not fill the GP with it
+        self._online_budget = max(1, self.cfg.points_per_episode // 2)
+
+    # -- one step -------------------------------------------------------------------------
+    def sense(self, meas: AxisState) -> AxisState:
+        """The tared measurement: the first ``tare_steps`` free-space readings set the bias.
+
+        Free space is ``x' < -3 sigma_x`` (even the closest surface the filter admits is
+        further away than the position noise); until the tare is complete the reading is used
+        as it is.
+        """
+        if self._tare_n < self.tare_steps:
+            if meas.x + self.shift < -3.0 * self.sigma_x and math.isfinite(meas.f):
+                self._tare_sum += meas.f
+                self._tare_n += 1
+                if self._tare_n == self.tare_steps:
+                    self.bias = self._tare_sum / self._tare_n
+            return meas
+        if self.bias == 0.0:
+            return meas
+        return AxisState(meas.x, meas.xdot, meas.f - self.bias)
+
+    def taring(self, x: float) -> bool:
+        """The tare is pending and possible at ``x'``: the tool waits in free space."""
+        return 0 < self.tare_steps > self._tare_n and x < -3.0 * self.sigma_x
+
+    @property
+    def tared(self) -> bool:
+        """The current episode's tare is complete."""
+        return self.tare_steps > 0 and self._tare_n >= self.tare_steps
+
+    def speed_envelope(self, x: float, felt: float | None = math.nan,
+                       ) -> tuple[float, float]:
+        """The admitted penetration rate at ``x'`` and its slope: ``(v_max, dv_max/dx)``.
+
+        ``max_speed`` well inside the trusted depth, ``explore_speed`` beyond it and into
+        contact, and between the braking curve ``v^2 = v_e^2 + 2 a d`` (``a =
+        force_bound.brake_accel``, ``d`` the distance to the nearer of the two). In contact
+        the tool speeds up from ``explore_speed`` no faster than it brakes, from where the
+        contact was ``felt`` (``x'`` of the episode's first clear reading; the current one by
+        default; ``None``: not felt yet, the tool stays at ``explore_speed``): a surface the
+        bound places too early is still met slowly.
+        """
+        cfg = self.cfg
+        v_e, v_m = cfg.explore_speed, cfg.max_speed
+        if v_e >= v_m:
+            return v_m, 0.0
+        if felt is not None and math.isnan(felt):
+            felt = self._felt
+        # brake before the trusted depth, and into the contact point: every contact starts at
+        # the contact speed (explore_speed where the data do not know it: the impact's damping
+        # force b v, and the bound's bend at contact)
+        gap, sign = self.x_trust - x, -1.0
+        if x < 0.0:
+            if -x < gap:
+                gap, sign = -x, -1.0
+                v_e = self.contact_speed
+        else:
+            rise = 0.0 if felt is None else max(x - felt, 0.0)
+            if rise < gap:
+                gap, sign = rise, 1.0
+                v_e = self.contact_speed
+        if gap <= 0.0:
+            return v_e, 0.0
+        v2 = v_e * v_e + 2.0 * cfg.brake_accel * gap
+        if v2 >= v_m * v_m:
+            return v_m, 0.0
+        v = math.sqrt(v2)
+        return v, sign * cfg.brake_accel / v
 
     def terms(self, meas: AxisState, sl: StiffnessSlice | None = None) -> HOCBFTerms:
         """``h_0``, its derivatives and ``psi`` at the measured state, robust to its noise.
 
-        ``sl``: the force GP's stiffness slice at ``max(x, 0)`` if already computed.
+        ``sl``: the force GP's stiffness slice at ``max(x', 0)`` if already computed.
         """
-        kap = self.bound.kappa_terms(meas.x, sl)
-        return HOCBFTerms(*self._terms(meas.x, meas.xdot, *kap))
+        x = meas.x + self.shift
+        if sl is None:
+            sl = self.force_gp.stiffness_slice(max(x, 0.0))
+        m, v = sl.mean.tolist(), sl.var.tolist()
+        return HOCBFTerms(*self._terms(x, meas.xdot, *self.bound.values(x, *m, *v)))
 
-    def _terms(self, x: float, v: float, kap: float, dkap: float, ddkap: float,
+    def _terms(self, x: float, v: float, value: float, dl: float, ddl: float,
                ) -> tuple[float, float, float, float]:
-        """:meth:`terms` in floats from ``kappa`` and its derivatives: ``(h0, h0', h0'', psi)``."""
-        value, dl, ddl, _ = static_values(x, kap, dkap, ddkap)
+        """``(h0, h0', h0'', psi)`` at ``x'`` from the bound's value and derivatives."""
         h0 = value - self.f_limit
         psi = h0 + dl * v / self.alpha1
         if self.sigma_x == 0.0 and self.sigma_v == 0.0:
@@ -174,14 +558,12 @@ class ForceBoundFilter(SafetyFilter):
 
     def build(self, meas: AxisState, u_nom: float, sl: StiffnessSlice | None = None,
               ) -> tuple[ScalarSafetyProblem, HOCBFTerms]:
-        """The step's SOCP and the barrier terms it was built from.
+        """The step's SOCP and the barrier terms it was built from (``sl`` as in :meth:`terms`)."""
+        t = self.terms(meas, sl)
+        terms = (t.h0, t.dh0, t.ddh0, t.psi)
+        return self._problem(meas, meas.x + self.shift, u_nom, terms), t
 
-        ``sl`` as in :meth:`terms`.
-        """
-        t = self._terms(meas.x, meas.xdot, *self.bound.kappa_terms(meas.x, sl))
-        return self._problem(meas, u_nom, t), HOCBFTerms(*t)
-
-    def _problem(self, meas: AxisState, u_nom: float,
+    def _problem(self, meas: AxisState, x: float, u_nom: float,
                  t: tuple[float, float, float, float]) -> ScalarSafetyProblem:
         """The SOCP from the barrier terms ``(h0, h0', h0'', psi)`` (see the module docstring)."""
         _, dh0, ddh0, psi = t
@@ -189,34 +571,96 @@ class ForceBoundFilter(SafetyFilter):
         g = dh0 / alpha1
         m0, m1, r00, r01, r11 = self.accel_gp.predict_values(meas.x, v)
         a = dh0 * v + ddh0 * v * v / alpha1 + g * (f / mass + m0) + alpha2 * psi
-        gain = 1.0 / mass + m1
-        # velocity barrier xdot <= max_speed (gain alpha2) on the mean acceleration model: an
-        # upper input bound. Bounded speed keeps the curvature term h_0'' xdot^2 / alpha_1 within
-        # the input's reach where the learned bound bends (at the edge of the data).
+        # a commanded force accelerates the axis its own way: a learned input gain that would
+        # reverse it (data the axis model does not describe, e.g. a normal that jumped at an
+        # edge) is held to half the nominal gain
+        gain = max(1.0 / mass + m1, MIN_INPUT_GAIN / mass)
+        # the speed envelope xdot <= v_max(x') (a velocity barrier of gain speed_gain on the
+        # acceleration model): an upper input bound. It keeps the curvature term h_0'' xdot^2 /
+        # alpha_1 within the input's reach where the learned bound bends, and the tool slow
+        # where the bound is not trusted yet
         u_hi = self.u_max
         if gain > 0.0:
-            u_cap = (alpha2 * (self.cfg.max_speed - v) - f / mass - m0) / gain
+            # with a fast gain, so that what the inner loop does not realise yet (the mean of w
+            # before it is learned) costs little speed: an acceleration error d leaves the
+            # rate d / speed_gain above the envelope. Until the tare is taken the tool waits in
+            # free space (no approach on an untared sensor)
+            v_max, dv_max = (0.0, 0.0) if self.taring(x) else self.speed_envelope(x)
+            u_cap = (self.cfg.speed_gain * (v_max - v) + dv_max * v - f / mass - m0) / gain
             u_hi = min(u_hi, max(u_cap, self.u_min))
         ag = abs(g)
         return ScalarSafetyProblem.cone(u_nom, a, g * gain, self.u_min, u_hi, self.cfg.accel_beta,
                                         ag * r00, ag * r01, 0.0, ag * r11)
 
-    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+    def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
-        x = meas.x
-        m0, m1, m2, v0, v1, v2, mu, sd = self.force_gp.query_values(x, meas.xdot)
-        t = self._terms(x, meas.xdot, *self.bound.kappa_values(m0, m1, m2, v0, v1, v2))
-        prob = self._problem(meas, u_nom, t)
+        x = meas.x + self.shift
+        v = meas.xdot
+        # the contact felt (a clear reading) and lost again (the reading back in the noise,
+        # out by then)
+        sigma_f = max(self.force_noise_std, 1e-6)
+        if self._felt is None:
+            if meas.f < -ONSET_SIGMAS * sigma_f:
+                self._felt = x
+        elif meas.f > -sigma_f and x < self._felt:
+            self._felt = None
+        m0, m1, m2, v0, v1, v2, mu, sd = self.force_gp.query_values(x, v)
+        value, dl, ddl = self.bound.values(x, m0, m1, m2, v0, v1, v2)
+        t = self._terms(x, v, value, dl, ddl)
+        prob = self._problem(meas, x, u_nom, t)
         try:
             sol = self._solve(prob)
         except Exception as exc:  # a backend failure must not stop the robot: fall back
             log.warning("%s: solver failed (%s); applying the fallback input", self.name, exc)
             sol = finalize(prob, None, f"solver error: {type(exc).__name__}", "error", 0.0)
-        f_bound = self.bound.at_state(x, meas.xdot, mu, sd) \
-            - self.cfg.beta * self.sigma_x * abs(t[1])
         return FilterOutput(u=sol.u, feasible=sol.feasible, h=t[0],
                             constraint=sol.constraint, gp_mu=mu, gp_sigma=sd,
-                            status=sol.status, f_bound=f_bound)
+                            status=sol.status, f_bound=self.certified_force(x, v, value, dl),
+                            f_bound_noise=math.hypot(self.sigma_x * dl,
+                                                     self.damping_at(x) * self.sigma_v))
+
+    def certified_force(self, x: float, v: float, value: float, dl: float) -> float:
+        """The force the guarantee promises at ``(x', xdot)``: what the sensor is checked against.
+
+        ``l(x') - b(x') max(xdot, 0)``, with ``b`` the damping ``alpha_1`` is consistent with, and
+        both lowered by ``beta`` of the state's noise seen through their slopes: exactly the
+        two assumptions the guarantee rests on (the static bound and the damping), so a reading
+        below it means one of them fails. 0 out of contact (``x' <= 0``).
+        """
+        if not x > 0.0:
+            return 0.0
+        beta, b = self.cfg.beta, self.damping_at(x)
+        out = value - beta * self.sigma_x * abs(dl)
+        if v > 0.0:
+            out -= b * (v + beta * self.sigma_v)
+        return out if out < 0.0 else 0.0
+
+    def check_assumptions(self, meas: AxisState, out: FilterOutput) -> str | None:
+        """The damping and the surface checks.
+
+        Damping: the episode's ``alpha_1`` is below what the filter accepts (``choose_alpha1``).
+        Surface: the mean of the last readings taken at ``x' < -3 sigma_x`` beyond four noise
+        std-devs of that mean: a force where the surface cannot be, closer than the filter
+        admits (``surface_uncertainty`` before any data, the onset the data showed after).
+        """
+        if not self.damping_ok:
+            return (f"the surface's damping (up to {self.damping:.3g} N s/m) asks for alpha_1 = "
+                    f"{self.alpha1:.3g} 1/s, beyond what the filter accepts "
+                    f"(force_bound.alpha1, force_bound.damping_bound)")
+        x = meas.x + self.shift
+        if x >= -3.0 * self.sigma_x or not self.tared and self.tare_steps:
+            self._free.clear()
+            return None
+        self._free.append(meas.f)
+        w = len(self._free)
+        if w < self._free.maxlen:  # type: ignore[operator]
+            return None
+        mean = sum(self._free) / w
+        if mean < -4.0 * max(self.force_noise_std, 1e-6) / math.sqrt(w):
+            self.surface_events += 1
+            return (f"force {mean:.3f} N where the surface cannot be (x' = {x * 1e3:.3f} mm): "
+                    f"the surface is closer than force_bound.surface_uncertainty admits")
+        return None
 
     # -- learning -------------------------------------------------------------------------
     def learning_exhausted(self) -> bool:
@@ -234,31 +678,39 @@ class ForceBoundFilter(SafetyFilter):
         if self._previous is None:
             return False
         x = np.array([r.s_meas[0] for r in records])
-        x = x[x > 0.0][:: self.cfg.candidate_stride]
+        x = x[x + self.shift > 0.0][:: self.cfg.candidate_stride]
         if len(x) == 0:
             return True
-        moved = self._static_bound_at(x) - self._static_bound_at(x, self._previous)
+        moved = (self.bound.static_value_at(x + self.shift)
+                 - self._previous.static_value_at(x + self._previous_shift))
         return float(np.mean(np.abs(moved))) < self.cfg.converge_tol
 
     def load_data(self, S: np.ndarray, F: np.ndarray, S_accel: np.ndarray, U_accel: np.ndarray,
-                  W_accel: np.ndarray) -> None:
+                  W_accel: np.ndarray, shift: float | None = None) -> None:
         """Replace both GPs' data (e.g. from an earlier session or a benchmark).
 
         Args:
-            S: force samples' states ``[x, xdot]``, shape (N, 2).
-            F: measured forces [N], shape (N,).
+            S: force samples' states ``[x, xdot]`` (believed coordinates), shape (N, 2).
+            F: measured (tared) forces [N], shape (N,).
             S_accel: acceleration windows' mean states, shape (M, 2).
             U_accel: their mean inputs [N], shape (M,).
             W_accel: their acceleration residuals [m/s^2], shape (M,).
+            shift: the contact onset's offset ``x' - x`` [m] (default: as it is).
         """
-        self._force_S = np.asarray(S, dtype=float).reshape(-1, 2)
+        if shift is not None:
+            self.shift = float(shift)
+        self._raw_S = np.asarray(S, dtype=float).reshape(-1, 2)
         self._force_F = np.asarray(F, dtype=float).reshape(-1)
         self._set_force_data()
         self.accel_gp.set_data(S_accel, U_accel, W_accel)
 
+    def _gp_states(self, S_raw: np.ndarray) -> np.ndarray:
+        """Believed-coordinate states -> the bound's ``[x', xdot]``."""
+        return S_raw + np.array([self.shift, 0.0])
+
     def _set_force_data(self) -> None:
         """Refactor the force GP on its samples, with the state noise as per-sample noise."""
-        S, F = self._force_S, self._force_F
+        S, F = self._gp_states(self._raw_S), self._force_F
         extra = None
         if (self.sigma_x or self.sigma_v) and len(S):
             # state noise seen through the force law's slope: the data's own least-squares
@@ -270,50 +722,165 @@ class ForceBoundFilter(SafetyFilter):
                             + (float(self.bound.theta[1]) * self.sigma_v) ** 2)
         self.force_gp.set_data(S, self.bound.residual_targets(S, F), extra)
 
-    def _static_bound_at(self, x: np.ndarray, bound: ForceLowerBound | None = None) -> np.ndarray:
-        """``l(x)`` of ``bound`` (default: the current one) at penetrations ``x``."""
-        bound = self.bound if bound is None else bound
-        return bound.static_value_at(x)
+    def _base_length_scales(self) -> np.ndarray:
+        """The length scales the fit's grid scales: ``x``'s at most three times the data's depth.
+
+        A stiff part's whole range is a tenth of a millimetre: a residual that changes within
+        it (a farther surface's onset, a layer) needs a length scale of that order, while a
+        soft part's spans millimetres.
+        """
+        ls = np.array(self.cfg.length_scales, dtype=float)
+        if len(self._force_F):
+            ls[0] = min(ls[0], 3.0 * max(float(np.max(self.force_gp.S[:, 0])), 1e-5))
+        return ls
+
+    def _estimate_shift(self, S: np.ndarray, F: np.ndarray, usable: np.ndarray) -> None:
+        """The contact onset from the episode's samples: ``shift`` for the next episode.
+
+        ``shift = max(-x_onset + 3 sd, 0)`` of the earliest of every approach's estimates: the
+        surface is taken that early, never later than believed. Kept as it is without a contact. A
+        surface found closer than the declared ``surface_uncertainty`` is reported.
+        """
+        half = SELECTION_HALF_WINDOW
+        smooth = neighbour_mean(S, half)
+        onset = contact_onset(smooth[:, 0], F, smooth[:, 1], usable, self.force_noise_std,
+                              self.sigma_x / math.sqrt(2 * half))
+        if onset is None:
+            return
+        # the onset is the workpiece's: of every approach's estimate the earliest stands (a
+        # fit's own error understates how the next approach's differs), and only ever earlier
+        # than believed: a surface found farther is left to the GP (its zero force there is
+        # learned, conservatively), and a softening law's onset looks later than it is
+        self._onsets.append(onset)
+        x0, sd = min(self._onsets, key=lambda o: o[0] - ESTIMATE_SIGMAS * o[1])
+        self.shift = max(-x0 + ESTIMATE_SIGMAS * sd, 0.0)
+        self._estimates["contact_onset_m"] = x0
+        self._estimates["contact_onset_sd_m"] = sd
+
+    def _estimate_damping(self) -> None:
+        """The damping's upper confidence value where the tool moved in: :attr:`damping`.
+
+        The effective damping is ``b(s) = b_trend - g_2(s)``; its upper value ``b_trend - m_2
+        + beta sd_2`` (:meth:`VaryingCoefficientGP.damping_mean_var`) at the force samples
+        taken while pressing in (``xdot > 0``, where damping costs margin), the largest of
+        them, never below :attr:`prior_damping`.
+        """
+        S = self.force_gp.S
+        moving = S[S[:, 1] > 0.0] if len(S) else S
+        beta, b0 = self.cfg.beta, float(self.bound.theta[1])
+        if not len(moving):
+            return
+        m2, v2 = self.force_gp.damping_mean_var(moving)
+        b = b0 - m2
+        upper = b + beta * np.sqrt(v2)
+        i = int(np.argmax(upper))
+        self._estimates["damping_estimate_Ns_per_m"] = float(b[i])
+        self._estimates["damping_se_Ns_per_m"] = float(math.sqrt(v2[i]))
+
+    def observe(self, meas: AxisState, out: FilterOutput) -> None:
+        """Keep what the step applied (the tared reading, the command, the safeguard's mode)."""
+        self._episode.append((meas.x, meas.xdot, meas.f, out.u, out.mode))
+
+    def relearn_online(self, meas: AxisState) -> bool:
+        """Re-fit on the episode's data so far while the safeguard holds; True to take over.
+
+        The same learning step as :meth:`end_episode`, on the steps not learned yet. The filter
+        takes over again when the re-fitted bound agrees with the sensor where the tool rests
+        (the window mean of the reading at or above the certified force, less the safeguard's
+        threshold) with its barrier positive there. The re-fits of one episode add at most half
+        of ``points_per_episode`` (a quarter each): a long hold does not fill the GP with its
+        own, nearly static, data.
+        """
+        if self.learning_status != "learning" or self._online_budget <= 0:
+            return False
+        rows = np.array(self._episode[self._learned_upto:], dtype=float)
+        self._learned_upto = len(self._episode)
+        if len(rows) < 2 * self.cfg.accel_window:
+            return False
+        budget = min(max(1, self.cfg.points_per_episode // 4), self._online_budget)
+        added = self._learn(rows[:, :2], rows[:, 2], rows[:, 3], rows[:, 4].astype(int),
+                            self._dt, budget=budget)
+        n_added = added["gp_points_added"]
+        self._online_budget -= max(n_added if isinstance(n_added, int) else 0, 1)
+        self._settle()
+        self.online_refits += 1
+        guard = self.safeguard
+        x = meas.x + self.shift
+        sl = self.force_gp.stiffness_slice(max(x, 0.0))
+        m, var = sl.mean.tolist(), sl.var.tolist()
+        value, dl, _ = self.bound.values(x, *m, *var)
+        h0 = self._terms(x, meas.xdot, value, dl, 0.0)[0]
+        f_mean = guard.f_mean if guard is not None else meas.f
+        threshold = guard.threshold if guard is not None else 0.0
+        return (h0 > 0.0 and self.damping_ok
+                and f_mean >= self.certified_force(x, meas.xdot, value, dl) - threshold)
 
     def end_episode(self, records: list[StepRecord], dt: float, rng: np.random.Generator,
                     ) -> dict[str, object]:
         """Add the episode's most informative force and acceleration samples; refit.
 
-        Force samples: measured ``(x, xdot, f)`` in contact every ``candidate_stride`` steps,
-        chosen greedily by the residual GP's posterior variance (the budget goes where the bound
-        is widest). Acceleration samples: windows of ``accel_window`` steps, ``(xdot[k+W] -
-        xdot[k]) / (W dt) - mean((u + f_meas) / m)``, at the window-mean state and input.
+        Force samples: measured ``(x, xdot, f)`` in contact every ``candidate_stride`` steps
+        (the force tared, the states passed through the sensor's dynamics), chosen greedily by
+        the residual GP's posterior variance (the budget goes where the bound is widest).
+        Acceleration samples: windows of ``accel_window`` steps, ``(xdot[k+W] - xdot[k]) / (W
+        dt) - mean((u + f_meas) / m)``, at the window-mean state and input, none across a
+        switch of the fallback. Then the contact onset (``shift``) and the damping are
+        re-estimated. Steps already learned online (:meth:`relearn_online`) are not added
+        again.
+        """
+        if self._learned_upto and len(records) == len(self._episode):
+            records = records[self._learned_upto:]
+        self._learned_upto = len(self._episode)
+        self.tare_history.append(self.bias if self.tared else None)
+        if not records:
+            return {"gp_points_added": 0, "learning_status": self.learning_status}
+        S_all = np.array([r.s_meas for r in records]).reshape(-1, 2)
+        F_all = np.array([r.f_meas for r in records]) - self.bias
+        U_all = np.array([r.u for r in records])
+        modes = np.array([r.mode for r in records], dtype=int)
+        return self._learn(S_all, F_all, U_all, modes, dt)
+
+    def _learn(self, S_all: np.ndarray, F_all: np.ndarray, U_all: np.ndarray,
+               modes: np.ndarray, dt: float, budget: int | None = None) -> dict[str, object]:
+        """One learning step on samples of states (believed), tared forces, inputs, modes.
+
+        ``budget``: data points each GP may add (default ``points_per_episode``; an online
+        re-fit adds a quarter of it, so that the GPs' capacity lasts the episodes).
         """
         cfg = self.cfg
+        budget = cfg.points_per_episode if budget is None else budget
         stride = cfg.candidate_stride
-        S_all = np.array([r.s_meas for r in records]).reshape(-1, 2)
-        F_all = np.array([r.f_meas for r in records])
-        U_all = np.array([r.u for r in records])
-        contact = np.flatnonzero(S_all[:, 0] > 0.0)[::stride]
-        x_probe = S_all[contact, 0]
-        before = self._static_bound_at(x_probe) if len(x_probe) else np.zeros(0)
+        S_force = sensed(S_all, self.sensor)  # the states the readings belong to
         self._previous = copy.deepcopy(self.bound)
-
+        self._previous_shift = self.shift
+        x_probe = S_all[S_all[:, 0] + self.shift > 0.0, 0][::stride] + self.shift
+        before = self.bound.static_value_at(x_probe) if len(x_probe) else np.zeros(0)
+        # samples of the retraction are left out: pulled away at full authority, a surface
+        # clamps at 0 N, which the residual's model (linear in xdot) does not describe
+        usable = modes != int(Mode.RETRACT)
+        self._estimate_shift(S_force, F_all, usable)
+        self._set_force_data()  # the old samples in the new coordinates
+        contact = np.flatnonzero((S_force[:, 0] + self.shift > 0.0) & usable)[::stride]
         room = cfg.max_points - self.force_gp.n_points
-        cand_S, cand_F = S_all[contact], F_all[contact]
-        self._set_force_data()
+        cand_S, cand_F = S_force[contact], F_all[contact]
         # select by the variance at the neighbours' mean state, not at the sample's own noisy
         # state: picking the widest-bound samples by their measured penetration would pick
         # those whose noise pushed it up, and teach the GP an optimistic force
-        chosen = self.force_gp.greedy_select(neighbour_mean(S_all, SELECTION_HALF_WINDOW)[
-            contact], min(cfg.points_per_episode, room))
-        self._force_S = np.vstack([self._force_S, cand_S[chosen]])
+        ranked = self._gp_states(neighbour_mean(S_force, SELECTION_HALF_WINDOW)[contact])
+        chosen = self.force_gp.greedy_select(ranked, min(budget, room))
+        self._raw_S = np.vstack([self._raw_S, cand_S[chosen]])
         self._force_F = np.concatenate([self._force_F, cand_F[chosen]])
         self._set_force_data()
         if cfg.fit_amplitude or self.theta_box is not None:
             # hyper-parameters (and, GPRaCBF, the trend within Theta) by likelihood
-            grid = FitGrid() if cfg.fit_amplitude else FitGrid((1.0,), (1.0,), (1.0,))
+            grid = (FitGrid(tuple(np.geomspace(cfg.amplitude_floor, 100.0, 13).tolist()))
+                    if cfg.fit_amplitude else FitGrid((1.0,), (1.0,), (1.0,)))
             self.bound.theta = self.force_gp.fit(
-                self._force_F, self.force_amplitudes, np.array(cfg.length_scales), grid,
+                self._force_F, self.force_amplitudes, self._base_length_scales(), grid,
                 self.bound.theta, self.theta_box)
-
-        accel_added = self._learn_accel(S_all, F_all, U_all, dt)
-        after = self._static_bound_at(x_probe) if len(x_probe) else np.zeros(0)
+        self._estimate_damping()
+        accel_added = self._learn_accel(S_all, F_all, U_all, modes, dt, budget)
+        after = self.bound.static_value_at(x_probe) if len(x_probe) else np.zeros(0)
         # how far this episode's data moved the bound over its own contact states (none: inf)
         change = float(np.mean(np.abs(after - before))) if len(x_probe) else math.inf
         if self.force_gp.n_points >= cfg.max_points:
@@ -324,40 +891,101 @@ class ForceBoundFilter(SafetyFilter):
                 "theta_hat": self.bound.theta.tolist(),
                 "gp_amplitude_1": self.force_gp.amplitudes[0],
                 "gp_amplitude_2": self.force_gp.amplitudes[1],
+                "shift_m": self.shift, "damping_Ns_per_m": self.damping,
+                "tare_N": self.bias if self.tared else None,
                 "learning_status": self.learning_status}
 
-    def _learn_accel(self, S: np.ndarray, F: np.ndarray, U: np.ndarray, dt: float) -> int:
+    def _learn_accel(self, S: np.ndarray, F: np.ndarray, U: np.ndarray, modes: np.ndarray,
+                     dt: float, budget: int) -> int:
         cfg = self.cfg
         W = cfg.accel_window
         room = cfg.max_points - self.accel_gp.n_points
         if len(U) <= W or room <= 0:
             return 0
         starts = np.arange(0, len(U) - W, cfg.candidate_stride)
+        # windows inside one mode only: the fallback's switches are not the model's
+        switches = np.concatenate([[0], np.cumsum(modes[1:] != modes[:-1])])
+        starts = starts[switches[starts] == switches[starts + W]]
+        if not len(starts):
+            return 0
         y_mean = held_mean((U + F) / self.mass, starts, W)  # the commanded acceleration
         U_mean = held_mean(U, starts, W)
         S_mean = trapezoid_mean(S, starts, W)
         a_meas = (S[starts + W, 1] - S[starts, 1]) / (W * dt)
         z = a_meas - y_mean
-        chosen = self.accel_gp.greedy_append(S_mean, U_mean, z, min(cfg.points_per_episode,
-                                                                     room))
+        # a residual far beyond the prior's reach is not the inner loop's error but a jump of
+        # the axis itself (the normal turning at an edge, a mode switch): not learned
+        plausible = np.abs(z) <= ACCEL_OUTLIER * np.hypot(self.accel_amplitudes[0],
+                                                          self.accel_amplitudes[1] * np.abs(U_mean))
+        S_mean, U_mean, z = S_mean[plausible], U_mean[plausible], z[plausible]
+        if not len(z):
+            return 0
+        chosen = self.accel_gp.greedy_append(S_mean, U_mean, z, min(budget, room))
         if cfg.fit_amplitude and chosen:
             self.accel_gp.fit_amplitudes(self.accel_amplitudes, ACCEL_AMPLITUDE_FACTORS)
         return len(chosen)
 
     # -- outputs --------------------------------------------------------------------------
+    def assumptions(self) -> list[Assumption]:
+        """Each assumption of the guarantee with what the checks found and what was done."""
+        est = self._estimates
+        out = []
+        onset = est.get("contact_onset_m")
+        declared = self.cfg.surface_uncertainty
+        if onset is None:
+            out.append(Assumption(
+                "surface position", None if not self.surface_events else False,
+                "no contact onset in the data", "the bound starts force_bound."
+                "surface_uncertainty early" + (f"; {self.surface_events} readings of a "
+                                               f"closer surface" if self.surface_events else "")))
+        else:
+            closer = -float(onset)  # type: ignore[arg-type]
+            out.append(Assumption(
+                "surface position", closer <= declared and not self.surface_events,
+                f"contact onset {closer * 1e3:+.4f} mm closer than believed (declared at most "
+                f"{declared * 1e3:.3f} mm), {self.surface_events} readings in free space",
+                f"the bound starts at the onset: shift {self.shift * 1e3:.4f} mm"))
+        b = est.get("damping_estimate_Ns_per_m")
+        se = est.get("damping_se_Ns_per_m")
+        out.append(Assumption(
+            "damping within |h_0'| / alpha_1", self.damping_ok,
+            "the prior only (no force samples)" if b is None else
+            f"estimated {float(b):.3g} +- {float(se):.3g} N s/m, upper value "  # type: ignore[arg-type]
+            f"{self.damping:.3g} (accepted up to {self.cfg.damping_bound:g})",
+            f"alpha_1 = {self.alpha1:.3g} 1/s for a damping of {self.damping:.3g} N s/m"
+            + ("" if self.damping_ok else "; the filter holds instead of pressing")))
+        tares = [t for t in self.tare_history if t is not None]
+        out.append(Assumption(
+            "force sensor unbiased", None if not tares else True,
+            f"tared in free space in {len(tares)} of {len(self.tare_history)} episodes"
+            + (f", bias {tares[-1]:+.4f} N" if tares else ""),
+            "the tare is subtracted from every reading" if tares else
+            "not checked: no free-space samples at the start (give the start a gap)"))
+        sensor = self.sensor
+        out.append(Assumption(
+            "force sensor dynamics modelled", True,
+            "none" if sensor is None or sensor.identity else
+            f"low-pass gain {sensor.gain:.3g} per step, delay {sensor.delay_steps} steps",
+            "the samples' states and the bound pass through the same dynamics"))
+        out.append(Assumption(
+            "the bound holds", None, "checked every step against the sensor",
+            "the safeguard falls back on a contradiction (fallback_events)"))
+        return out
+
     def arrays(self) -> dict[str, np.ndarray]:
-        """The static bound over penetration: ``l(x)`` and the residual posterior at rest."""
-        x_max = max(0.015, 1.2 * float(np.max(self._force_S[:, 0]))) if len(self._force_F) \
+        """The static bound over penetration (believed coordinates) and the residual at rest."""
+        x_max = max(0.015, 1.2 * float(np.max(self._raw_S[:, 0]))) if len(self._force_F) \
             else 0.015
-        x = np.linspace(0.0, x_max, 121)
-        S = np.column_stack([x, np.zeros_like(x)])
+        x = np.linspace(-self.shift, x_max, 121)
+        xp = x + self.shift
+        S = np.column_stack([xp, np.zeros_like(x)])
         mu, sd = self.force_gp.predict_batch(S)
         return {"gp_slice_x": x, "gp_slice_u": np.zeros_like(x), "gp_slice_mu": mu,
                 "gp_slice_sigma": sd, "force_bound_x": x,
-                "force_bound_static": self._static_bound_at(x)}
+                "force_bound_static": self.bound.static_value_at(xp)}
 
     def stats(self) -> dict[str, object]:
-        """GP and trend numbers for the summary."""
+        """GP and trend numbers for the summary, and the assumptions as checked."""
         return {"barrier": self.barrier_name, "gp_points": self.force_gp.n_points,
                 "accel_gp_points": self.accel_gp.n_points, "beta": self.cfg.beta,
                 "beta_mode": "constant", "accel_beta": self.cfg.accel_beta,
@@ -365,7 +993,10 @@ class ForceBoundFilter(SafetyFilter):
                 "gp_length_scales": self.force_gp.length_scales.tolist(),
                 "accel_gp_amplitudes": list(self.accel_gp.amplitudes),
                 "theta_hat_final": self.bound.theta.tolist(), "alpha1": self.alpha1,
-                "learning_status": self.learning_status}
+                "shift_m": self.shift, "damping_Ns_per_m": self.damping,
+                "trusted_depth_m": self.x_trust,
+                "learning_status": self.learning_status,
+                "assumptions": [a.to_dict() for a in self.assumptions()]}
 
 
 class ForceBoundGPCBF(ForceBoundFilter):

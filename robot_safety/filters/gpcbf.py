@@ -9,6 +9,7 @@ from robot_safety.filters.base import BarrierFilter, StepRecord
 from robot_safety.filters.force_bound import ForceBoundFilter, ForceBoundGPCBF
 from robot_safety.filters.gp_residual import GPResidual
 from robot_safety.filters.registry import FilterContext, register_filter
+from robot_safety.sensors import SensorModel
 
 
 class GPTermsMixin:
@@ -89,13 +90,16 @@ def force_bound_filter(ctx: FilterContext, adapt_trend: bool) -> ForceBoundFilte
     cfg, ad = ctx.cfg, ctx.cfg.adaptation
     box = (np.array(ad.theta_min), np.array(ad.theta_max)) if adapt_trend else None
     cls = ForceBoundGPRaCBF if adapt_trend else ForceBoundGPCBF
+    sensor = SensorModel(cfg.sensor.force_lowpass_hz, cfg.sensor.force_delay_steps, cfg.sim.dt)
     return cls(cfg.f_limit, ctx.mass, ctx.theta0, cfg.force_bound, cfg.filter.u_min,
                cfg.filter.u_max, cfg.filter.solver, theta_box=box,
-               axis_noise_std=ctx.axis_noise_std, force_noise_std=ctx.force_noise_std)
+               axis_noise_std=ctx.axis_noise_std, force_noise_std=ctx.force_noise_std,
+               sensor=sensor, tare_steps=cfg.sensor.tare_steps, dt=cfg.sim.dt)
 
 
 @register_filter("gpcbf", "CBF + GP (Castaneda et al.), SOCP; with filter.barrier=force_bound: "
-                          "certified bound on the true force, trend fixed")
+                          "certified bound on the true force, trend fixed",
+                 learns=True, is_socp=True, certified=True)
 def _build(ctx: FilterContext) -> BarrierFilter | ForceBoundFilter:
     if ctx.cfg.filter.barrier == "force_bound":
         return force_bound_filter(ctx, adapt_trend=False)

@@ -36,6 +36,7 @@ class GPRaCBF(GPTermsMixin, RaCBF):
 
     def reset_episode(self) -> None:
         """Targets follow the estimate carried into the new episode."""
+        super().reset_episode()
         self.residual.retarget(self.estimator.theta)
 
     def stats(self) -> dict[str, object]:
@@ -44,7 +45,8 @@ class GPRaCBF(GPTermsMixin, RaCBF):
 
 
 @register_filter("gpracbf", "the paper's GPRaCBF, SOCP; with filter.barrier=force_bound: "
-                            "certified bound on the true force, trend adapted within Theta")
+                            "certified bound on the true force, trend adapted within Theta",
+                 learns=True, is_socp=True, certified=True)
 def _build(ctx: FilterContext) -> GPRaCBF | ForceBoundFilter:
     if ctx.cfg.filter.barrier == "force_bound":
         return force_bound_filter(ctx, adapt_trend=True)

@@ -1,8 +1,10 @@
-"""The filter registry: a ``filters`` name of the config -> a builder and a one-line description.
+"""The filter registry: a ``filters`` name of the config -> its builder, description, capabilities.
 
-Each filter module registers its own builder (``@register_filter``); :mod:`robot_safety.filters`
-imports the modules in the order they are listed. Adding a filter touches its module and the
-import list of :mod:`robot_safety.filters`.
+:data:`FILTERS` is :data:`robot_safety.registry.FILTERS`: the paper's six first, in its order,
+then the baselines, then any others as they registered. Each filter module registers its own
+builder (``@register_filter``), with its capabilities (``learns``, ``is_socp``, ``certified``)
+and, for a filter of your own, its config section. A bundled filter's module is imported by
+:mod:`robot_safety.filters`; a filter of your own registers from its own module.
 """
 
 from __future__ import annotations
@@ -10,14 +12,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from robot_safety.adaptation import ParameterEstimator
 from robot_safety.barrier import ContactForceBarrier
 from robot_safety.config import ScenarioConfig
-from robot_safety.errors import ConfigError, did_you_mean
+from robot_safety.registry import FILTERS
 
 if TYPE_CHECKING:
     from robot_safety.filters.base import SafetyFilter
@@ -60,34 +62,35 @@ class FilterContext:
 Builder = Callable[[FilterContext], "SafetyFilter"]
 
 
-@dataclass(frozen=True)
-class FilterEntry:
-    """A registered filter."""
+def register_filter(name: str, description: str, build: Builder | None = None, *,
+                    learns: bool = False, is_socp: bool = False, certified: bool = False,
+                    section: str = "", config: type | None = None) -> Any:
+    """Register ``build(ctx) -> SafetyFilter`` as filter ``name`` (a decorator without ``build``).
 
-    name: str
-    description: str
-    build: Builder
-
-
-#: Name -> entry, in registration order (the order ``compare`` runs them).
-FILTERS: dict[str, FilterEntry] = {}
-
-
-def register_filter(name: str, description: str) -> Callable[[Builder], Builder]:
-    """Decorator registering ``build(ctx) -> SafetyFilter`` as filter ``name``."""
-    def decorate(build: Builder) -> Builder:
-        FILTERS[name] = FilterEntry(name, description, build)
-        return build
-    return decorate
+    Args:
+        name: the name ``filters`` and ``--filter`` give.
+        description: one line for ``robot-safety list``.
+        build: the builder; omitted, the call returns a decorator that registers it.
+        learns: the filter runs episodic learning (it runs first in ``compare``, gets the
+            safeguard).
+        is_socp: its safety problem is an SOCP (it needs an SOCP solver).
+        certified: with ``filter.barrier = "force_bound"`` it works on the certified bound.
+        section: the config section it owns (default: ``name`` when ``config`` is given).
+        config: that section's frozen dataclass (fields made with
+            :func:`robot_safety.config.setting`); the builder reads it as
+            ``ctx.cfg.section(section)``.
+    """
+    caps = [c for c, on in (("learns", learns), ("is_socp", is_socp), ("certified", certified))
+            if on]
+    return FILTERS.register(name, build, description=description, capabilities=caps,
+                            section=section, config=config)
 
 
 def filter_names() -> tuple[str, ...]:
-    """Every registered filter name, in registration order."""
-    return tuple(FILTERS)
+    """Every registered filter name, in the registry's order."""
+    return FILTERS.names()
 
 
 def check_filter_name(name: str, where: str) -> None:
     """Raise :class:`ConfigError` for an unregistered name (``where``: the key or flag)."""
-    if name not in FILTERS:
-        raise ConfigError(f"{where}: unknown filter '{name}'{did_you_mean(name, FILTERS)} "
-                          f"(allowed: {', '.join(FILTERS)})")
+    FILTERS.check(name, where)

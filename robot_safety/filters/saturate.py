@@ -60,11 +60,11 @@ class CommandSaturation(SafetyFilter):
         """Start the episode's count of saturated steps."""
         self._saturated = 0
 
-    def filter(self, meas: AxisState, u_nom: float) -> FilterOutput:
+    def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """The nominal command under the ceiling, inside ``[u_min, u_max]``."""
         u = min(max(min(u_nom, self.u_bar), self.u_min), self.u_max)
         self._saturated += int(u_nom > self.u_bar)
-        out = super().filter(meas, u)
+        out = super().solve(meas, u)
         out.constraint = self.u_bar - u
         out.status = "saturated" if u_nom > self.u_bar else "pass-through"
         return out

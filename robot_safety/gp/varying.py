@@ -85,7 +85,7 @@ class FitGrid:
     """Factors of the marginal-likelihood grid, relative to the prior hyper-parameters."""
 
     amplitude_1: tuple[float, ...] = tuple(np.geomspace(0.01, 100.0, 17).tolist())
-    amplitude_2: tuple[float, ...] = (0.1, 0.3, 1.0)
+    amplitude_2: tuple[float, ...] = (0.1, 0.3, 1.0, 3.0, 10.0)
     length_x: tuple[float, ...] = (0.1, 0.3, 1.0)
 
 
@@ -234,6 +234,21 @@ class VaryingCoefficientGP:
         dx = x[:, None] - self.S[None, :, 0]
         C = (a1 * a1 * self.S[:, 0]) * se_correlation((dx / lx) ** 2 + (self.S[:, 1] / lv) ** 2)
         var = a1 * a1 - np.einsum("mi,mi->m", C @ self._Kinv, C)
+        return C @ self._alpha, np.maximum(var, 0.0)
+
+    def damping_mean_var(self, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and variance of the damping error ``g_2`` at states ``S`` (M, 2).
+
+        ``cov(g_2(s), r(s_i)) = a_2^2 xdot_i rho(s, s_i)``, so ``m = c^T alpha`` and ``v = a_2^2
+        - c^T K^-1 c``: what the data say about the damping, with its uncertainty where they
+        cannot tell it from the stiffness (a press at constant speed).
+        """
+        S = np.asarray(S, dtype=float).reshape(-1, 2)
+        a2 = self.amplitudes[1]
+        if self.n_points == 0:
+            return np.zeros(len(S)), np.full(len(S), a2 * a2)
+        C = (a2 * a2 * self.S[:, 1])[None, :] * self.correlation(S, self.S)
+        var = a2 * a2 - np.einsum("mi,mi->m", C @ self._Kinv, C)
         return C @ self._alpha, np.maximum(var, 0.0)
 
     def stiffness_slice(self, x: float) -> StiffnessSlice:

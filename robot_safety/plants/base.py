@@ -12,6 +12,7 @@ import math
 import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -84,6 +85,9 @@ class AxisPlant(ABC):
     mass: float
     force_noise_std: float
     axis_noise_std: tuple[float, float] = (0.0, 0.0)
+    #: Its trajectories carry an arm's joints and identity (``q``, ``robot``, ...): a replay can
+    #: be drawn from them.
+    arm_joints: ClassVar[bool] = False
     _faults: SensorFaults  # the sensor guard: every plant reads its sensors through one
 
     @abstractmethod
@@ -117,6 +121,14 @@ class AxisPlant(ABC):
         sensor guard that has rejected too many readings in a row reports a failed sensor.
         """
         return self._faults.failure()
+
+    def hold_task(self, holding: bool) -> None:
+        """The safety filter's fallback acts (``holding``) or not, for the coming step.
+
+        A plant with a task of its own along the part (a path) pauses it while the filter
+        holds: a feed hold, as a cell stops its path when the safety layer takes over.
+        """
+        del holding  # a plant without a task of its own has nothing to pause
 
     def extras(self) -> dict[str, np.ndarray]:
         """TRUE state beyond the axis now, before the step (e.g. ``q, v, p_tcp`` on the arm)."""

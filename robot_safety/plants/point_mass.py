@@ -8,6 +8,7 @@ from robot_safety.config import ScenarioConfig
 from robot_safety.contact import check_integrable, make_contact_law
 from robot_safety.faults import SensorFaults
 from robot_safety.plants.base import AxisPlant, AxisState
+from robot_safety.sensors import ForceSensor
 
 
 class PointMassPlant(AxisPlant):
@@ -16,13 +17,17 @@ class PointMassPlant(AxisPlant):
     The TRUE force ``f_c(x, xdot)`` comes from the configured law (Kelvin-Voigt in case 1,
     Hunt-Crossley in case 2); the robot's commanded force ``u`` acts directly on the mass.
     Integrated with semi-implicit Euler in ``substeps`` sub-steps per control period.
+
+    The mass's coordinate ``x`` is its penetration of the surface the controllers believe in
+    (what the position sensor measures); the TRUE surface lies ``contact.surface_offset``
+    closer, so the TRUE penetration is ``x + offset``, and the force follows it.
     """
 
     def __init__(self, cfg: ScenarioConfig) -> None:
         pm = cfg.point_mass
         self.dt = cfg.sim.dt
         self.mass = pm.mass
-        self._law = make_contact_law(cfg.contact.true)
+        self._law = make_contact_law(cfg)
         check_integrable(self._law, cfg.f_limit, self.mass, self.dt / pm.substeps,
                          "raise point_mass.substeps by a factor of at least {factor}")
         self._x0, self._xdot0 = pm.x0, pm.xdot0
@@ -32,6 +37,8 @@ class PointMassPlant(AxisPlant):
         self.axis_noise_std = (pm.position_noise_std, pm.velocity_noise_std)
         self._rng = np.random.default_rng(0)
         self._faults = SensorFaults(cfg.faults)
+        self._sensor = ForceSensor(cfg.sensor, self._faults, pm.force_noise_std, self.dt)
+        self._offset = cfg.contact.surface_offset  # [m]
         self._x, self._xdot = self._x0, self._xdot0
         self._meas = AxisState(0.0, 0.0, 0.0)
         self._u = 0.0
@@ -43,27 +50,28 @@ class PointMassPlant(AxisPlant):
         self._x, self._xdot = self._x0, self._xdot0
         self._meas = AxisState(self._x0, self._xdot0, 0.0)
         self._u = 0.0
+        self._sensor.reset(self._law.force(self._x0 + self._offset, self._xdot0))
         self._measure()
 
     def _measure(self) -> None:
-        sx, sv, sf = self._noise
-        f = self._law.force(self._x, self._xdot)
+        sx, sv, _ = self._noise
+        f = self._law.force(self._x + self._offset, self._xdot)
         n = self._rng.standard_normal(3)
         faults = self._faults
         x_m, v_m = self._x + sx * n[0], self._xdot + sv * n[1]
         if faults.injects and faults.joint_dropout():  # the penetration sensor drops out
             faults.reject()
             x_m, v_m = self._meas.x, self._meas.xdot
-        f_m = faults.guard_force(faults.corrupt_force(f + sf * n[2]))
-        self._meas = AxisState(x_m, v_m, f_m)
+        self._meas = AxisState(x_m, v_m, self._sensor.read(f, float(n[2])))
 
     def measured(self) -> AxisState:
         """Noisy penetration, rate and force."""
         return self._meas
 
     def true_state(self) -> AxisState:
-        """TRUE penetration, rate and force."""
-        return AxisState(self._x, self._xdot, self._law.force(self._x, self._xdot))
+        """TRUE penetration (of the TRUE surface), rate and force."""
+        x = self._x + self._offset
+        return AxisState(x, self._xdot, self._law.force(x, self._xdot))
 
     def counters(self) -> dict[str, int]:
         """Rejected sensor readings of the episode."""
@@ -74,9 +82,9 @@ class PointMassPlant(AxisPlant):
         u = u * self._faults.torque_scale
         self._u = u
         h = self.dt / self._substeps
-        x, xdot = self._x, self._xdot
+        x, xdot, offset = self._x, self._xdot, self._offset
         for _ in range(self._substeps):
-            xddot = (u + self._law.force(x, xdot)) / self.mass
+            xddot = (u + self._law.force(x + offset, xdot)) / self.mass
             xdot += h * xddot
             x += h * xdot
         self._x, self._xdot = x, xdot

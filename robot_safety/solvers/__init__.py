@@ -9,37 +9,28 @@ against proxsuite, Clarabel and cvxpy in the tests, which stay selectable backen
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 from robot_safety.errors import ConfigError
+from robot_safety.registry import SOLVERS
 from robot_safety.solvers.exact import solve_exact
 from robot_safety.solvers.problem import ScalarSafetyProblem, Solution, fallback_input
 
 SolverFn = Callable[[ScalarSafetyProblem], Solution]
 
+#: What a registered backend is: ``make()`` returns a fresh solve function (importing the
+#: backend's package on first use).
+SolverFactory = Callable[[], SolverFn]
 
-@dataclass(frozen=True)
-class SolverEntry:
-    """A registered backend: ``make()`` returns a fresh solve function.
 
-    Attributes:
-        name: the ``filter.solver`` name.
-        make: builds the solve function (imports the backend on first use).
-        socp: whether it solves the GP filters' SOCP (every backend solves the QP).
+def register_solver(name: str, make: SolverFactory, socp: bool = True, *,
+                    description: str = "") -> SolverFactory:
+    """Make ``filter.solver = name`` use ``make()``'s solve function.
+
+    ``socp``: it solves the GP filters' SOCP (the ``is_socp`` capability; every backend solves
+    the QP).
     """
-
-    name: str
-    make: Callable[[], SolverFn]
-    socp: bool = True
-
-
-#: ``filter.solver`` name -> backend (``auto`` is resolved by :func:`make_solver`).
-SOLVERS: dict[str, SolverEntry] = {}
-
-
-def register_solver(name: str, make: Callable[[], SolverFn], socp: bool = True) -> None:
-    """Make ``filter.solver = name`` use ``make()``'s solve function."""
-    SOLVERS[name] = SolverEntry(name, make, socp)
+    return SOLVERS.register(name, make, description=description,
+                            capabilities=("is_socp",) if socp else ())
 
 
 def _proxsuite() -> SolverFn:
@@ -60,15 +51,16 @@ def _cvxpy() -> SolverFn:
     return CvxpyParametric().solve
 
 
-register_solver("exact", lambda: solve_exact)
-register_solver("proxsuite", _proxsuite, socp=False)
-register_solver("clarabel", _clarabel)
-register_solver("cvxpy", _cvxpy)
+register_solver("exact", lambda: solve_exact,
+                description="the closed form of the one-variable QP and single-cone SOCP")
+register_solver("proxsuite", _proxsuite, socp=False, description="proxsuite's QP solver (QP only)")
+register_solver("clarabel", _clarabel, description="Clarabel's interior-point conic solver")
+register_solver("cvxpy", _cvxpy, description="a parametrized cvxpy problem (Clarabel under it)")
 
 
 def solver_names() -> tuple[str, ...]:
-    """``auto`` and every registered backend."""
-    return ("auto", *SOLVERS)
+    """``auto`` and every registered backend, as registered now."""
+    return ("auto", *SOLVERS.names())
 
 
 def make_solver(name: str, is_socp: bool) -> SolverFn:
@@ -80,19 +72,15 @@ def make_solver(name: str, is_socp: bool) -> SolverFn:
     """
     if name == "auto":
         name = "exact"
-    entry = SOLVERS.get(name)
-    if entry is None:
+    if name not in SOLVERS:
         raise ConfigError(f"filter.solver: unknown solver '{name}' (allowed: "
                           f"{', '.join(solver_names())})")
-    if is_socp and not entry.socp:
-        usable = [n for n in solver_names() if n == "auto" or SOLVERS[n].socp]
+    if is_socp and not SOLVERS.entry(name).has("is_socp"):
+        usable = ["auto", *SOLVERS.names("is_socp")]
         raise ConfigError(f"filter.solver = '{name}' cannot solve the SOCP of a GP filter (use "
                           f"{', '.join(repr(n) for n in usable)})")
-    return entry.make()
+    return SOLVERS[name]()
 
 
-#: The names of :func:`solver_names` (kept for callers of version 0.1).
-SOLVER_NAMES = solver_names()
-
-__all__ = ["ScalarSafetyProblem", "Solution", "fallback_input", "make_solver", "solve_exact",
-           "SOLVERS", "SolverEntry", "register_solver", "solver_names", "SOLVER_NAMES"]
+__all__ = ["ScalarSafetyProblem", "Solution", "SolverFactory", "SolverFn", "fallback_input",
+           "make_solver", "solve_exact", "SOLVERS", "register_solver", "solver_names"]

@@ -1,0 +1,582 @@
+"""The arm with MuJoCo as its TRUE world: a tool on workpieces, a wrist F/T sensor, real tasks.
+
+``plant = "mujoco"``: the arm, its controller and its sensors of :mod:`robot_safety.plants.arm`
+(the same ``[arm]`` section: robot, gains, axis mass, the controller's model error, the sensor
+noise) with :class:`~robot_safety.mujoco_world.MujocoWorld` behind the
+:class:`~robot_safety.plants.arm_world.ArmWorld` interface (:class:`MujocoArmWorld`). MuJoCo
+alone decides the contact; the controller never reads the engine's contact data.
+
+The world (``[mujoco]``): the robot description the controller loads, with joint armature,
+damping and friction loss the controller does not know; a tool (a ball tip or a flat disc of
+``mujoco.tool.mass``) welded at the contact frame; the workpieces at their TRUE poses (a table
+plane, a plate or box whose edge a path crosses, a cylinder, a sphere). The contact is MuJoCo's
+soft contact calibrated to a spring-damper of ``contact.true.k`` and ``contact.true.b`` per
+contact point (the recipe of :mod:`robot_safety.mujoco_world`: static force ``k x`` exactly,
+``k x + b xdot`` at a constant rate), with Coulomb ``mujoco.friction``. The law keys
+``contact.true.law`` and ``contact.true.n`` have no meaning there: a law other than
+``kelvin_voigt`` is refused. The TRUE force of every metric is the engine's summed normal
+contact force on the tool, ``f_c = -sum_i f_n,i``; the TRUE penetration (the GP oracle, the
+``contact_made`` test) is the tool's from the TRUE geometry.
+
+What the controller believes: the same parts, each surface ``contact.surface_offset`` farther
+(``Workpiece.shifted(-offset)``: the TRUE surface lies that much closer). Its penetration and
+normal come from that model at the MEASURED tool: ``x = r - d(c)`` with ``c`` the ball tip's
+centre (the disc's face centre, ``r = 0``) from the controller's kinematics, ``n`` the gradient
+at the closest point (so on a cylinder and around a box edge the normal turns with the tool),
+``xdot = -(n . v_c)``. The controller's model carries the tool as a known payload, and its task
+frame is the tool's centre ``c``.
+
+The task (``mujoco.path``; :mod:`robot_safety.paths`): the tool starts ``mujoco.start_gap``
+above the believed surface at ``mujoco.path.start``, its axis along the inward normal (inverse
+kinematics, unless ``arm.q0`` is given); the nominal force controller and the filter drive the
+approach, the impact and the press along the normal (the AxisPlant interface is the same:
+``measured()`` and ``true_state()`` along the current normal); from ``mujoco.path.start_time``
+the reference of the tool's centre moves along the believed surface (a line, an arc) at
+``mujoco.path.speed``. The controller's 5 other task axes track it: the tangential position
+and velocity on the plane normal to the current believed normal, the orientation turning the
+tool axis onto the believed normal at the tool (low-passed, ``mujoco.path.normal_smoothing``:
+a jump at a concave corner becomes a turn). The normal's turn along the tool's measured motion,
+``c = ndot . v`` (``ndot`` the believed normal's backward difference over a period; ``v^2 /
+rho`` over a convex edge of radius ``rho``; left out when the normal jumps by more than
+:data:`MAX_NORMAL_STEP`, a corner), is fed forward: the
+penetration ``x = r - d(c)`` has ``xddot = -n . a - ndot . v``, so the task asks ``n . a =
+-(y + c)`` for the outer loop's ``y``. The tangential path error ``|P_t (c_ref
+- c_true)|`` (``P_t`` normal to the reference's normal) is recorded per step (``path_error``)
+and summarised in the counters (``path_error_rms_um``, ``path_error_max_um`` over the steps
+the path is under way, or the whole episode without one).
+
+The wrist F/T sensor (:class:`~robot_safety.plants.arm_sensors.WristForceTorqueCompensation`):
+MuJoCo's force sensor at the tool's mount reads the flange's force on the tool, the tool's
+weight and inertia included. At each episode's first sample (at rest in free space, the arm held
+by its gravity torques) it is tared; each step the weight's turn since the tare and the inertia
+``m a_c`` are compensated (``m`` the tool mass of the config; ``a_c`` the acceleration of the
+tool's centre estimated from the encoders: the controller's measured velocity of it differenced
+over a period and low-passed at ``mujoco.accel_lowpass_hz``; the commanded acceleration would
+carry the controller's steady model error, ~0.5 m/s^2 on the Panda, i.e. 0.1 N of a 0.2 kg
+tool), and the contact force is projected on the believed normal; then the
+:class:`~robot_safety.sensors.ForceSensor` adds the noise, low-pass, delay and faults of
+``arm.model_error.force_noise_std``, ``sensor.*`` and ``faults.*``.
+How well the compensation works: the compensated reading before the force sensor's own noise
+(``f_wrist`` of the trajectory) against the engine's summed normal force, filter ``none``, 10 s,
+measured on this machine (RMS / max [N]; the joint encoders' noise on, 1e-5 rad and 1e-4 rad/s,
+in brackets without it):
+
+============================================  =================  =================
+phase (``panda_mj_wipe``, k = 1e4 N/m)         RMS [N]            max [N]
+============================================  =================  =================
+free space after the tare (80 steps)           0.017 (0.0001)     0.042 (0.0003)
+impact, first 0.2 s of contact                 0.051 (0.046)      0.63 (0.61)
+static and slow press before the path          0.018 (0.0001)     0.060 (0.001)
+sliding at 5 cm/s, mu = 0.5, away from edges   0.018 (0.0003)     0.074 (0.011)
+over the plate's edges, one contact point      0.025              0.40
+two contact points (a concave corner)          3.8                9.5
+============================================  =================  =================
+
+On ``panda_mj_press`` (k = 1e3) the impact gives 0.018 / 0.061 N. What remains: the encoders'
+velocity noise differenced (0.017 N RMS for the 0.2 kg tool, added to the sensor's noise in
+``force_noise_std``); at a stiff impact the one-period lag of the differenced acceleration
+while the deceleration builds up; friction's tangential force where the believed and
+the true normal part; and at a concave corner, where the ball touches the table and the plate's
+edge at once, the TRUE force of the metrics (the SUM of the two normal forces, as MuJoCo's touch
+sensor reports it) is larger than any one-axis reading of the wrist: the force along the
+believed normal is what the sensor, the filter and the controller see.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from robot_safety.config import MujocoConfig, ScenarioConfig
+from robot_safety.contact import KelvinVoigt, check_integrable
+from robot_safety.errors import ConfigError, ScenarioError
+from robot_safety.plants.arm import (
+    MAX_START_PENETRATION,
+    ArmPlant,
+    check_tool_facing,
+    load_arm_and_frame,
+)
+from robot_safety.plants.arm_controller import ArmController
+from robot_safety.plants.arm_sensors import WristForceTorqueCompensation
+from robot_safety.plants.arm_world import ArmWorld
+from robot_safety.plants.base import AxisState
+from robot_safety.robot import robot_spec, start_posture
+from robot_safety.sensors import lowpass_gain
+from robot_safety.workpiece import (
+    Assembly,
+    Plane,
+    Workpiece,
+    make_workpiece,
+    rotation_from_rpy,
+    workpiece_arrays,
+)
+
+#: A believed normal that turned further in one control period [rad] crossed a corner (a jump,
+#: not a curvature): no curvature is fed forward that period.
+MAX_NORMAL_STEP: float = 0.1
+
+
+def turn_tool_axis(R_start: np.ndarray, tool_axis: np.ndarray) -> np.ndarray:
+    """``R_start`` turned by the smallest rotation taking its z axis onto ``tool_axis`` (3,)."""
+    z = R_start[:, 2]
+    w = np.array([z[1] * tool_axis[2] - z[2] * tool_axis[1],
+                  z[2] * tool_axis[0] - z[0] * tool_axis[2],
+                  z[0] * tool_axis[1] - z[1] * tool_axis[0]])
+    s = math.sqrt(float(w @ w))
+    c = float(z @ tool_axis)
+    if s < 1e-12:
+        return R_start if c > 0.0 else pin.exp3(math.pi * R_start[:, 0]) @ R_start
+    return pin.exp3(w * (math.atan2(s, c) / s)) @ R_start
+
+
+#: Name of the task frame added to the controller's model at the tool's contact point.
+TASK_FRAME = "rs_tool_centre"
+
+#: ``MujocoWorld`` argument -> the config key it comes from (for its error messages).
+_WORLD_KEYS: dict[str, str] = {
+    "stiffness": "contact.true.k", "damping": "contact.true.b", "friction": "mujoco.friction",
+    "substeps": "mujoco.substeps", "armature": "mujoco.armature",
+    "joint_damping": "mujoco.joint_damping", "frictionloss": "mujoco.frictionloss",
+    "tool_mass": "mujoco.tool.mass", "tool.radius": "mujoco.tool.radius",
+    "tool.thickness": "mujoco.tool.thickness"}
+
+
+def workpieces_of(mc: MujocoConfig) -> list[Workpiece]:
+    """The TRUE workpieces of a ``[mujoco]`` section (its enabled plane, box, cylinder, sphere).
+
+    Raises:
+        ConfigError: none is enabled, or one is not physical.
+    """
+    parts: list[Workpiece] = []
+    if mc.plane.enabled:
+        parts.append(make_workpiece({"shape": "plane", "point": mc.plane.point,
+                                     "normal": mc.plane.normal}, "mujoco.plane"))
+    if mc.box.enabled:
+        parts.append(make_workpiece({"shape": "box", "center": mc.box.center,
+                                     "half_sizes": mc.box.half_sizes,
+                                     "rotation": rotation_from_rpy(mc.box.rpy)}, "mujoco.box"))
+    if mc.cylinder.enabled:
+        parts.append(make_workpiece({"shape": "cylinder", "center": mc.cylinder.center,
+                                     "axis": mc.cylinder.axis, "radius": mc.cylinder.radius,
+                                     "half_length": mc.cylinder.half_length},
+                                    "mujoco.cylinder"))
+    if mc.sphere.enabled:
+        parts.append(make_workpiece({"shape": "sphere", "center": mc.sphere.center,
+                                     "radius": mc.sphere.radius}, "mujoco.sphere"))
+    if not parts:
+        raise ConfigError("mujoco: no workpiece; enable one of mujoco.plane, mujoco.box, "
+                          "mujoco.cylinder, mujoco.sphere")
+    return parts
+
+
+def controller_model(model_hat: pin.Model, tcp: pin.Frame, tool: Any, tool_mass: float,
+                     point_in_tool: np.ndarray) -> tuple[pin.Model, int]:
+    """The controller's model with the tool as a known payload and a task frame on the tool.
+
+    Args:
+        model_hat: the controller's (perturbed) model; copied.
+        tcp: the contact frame the tool is mounted at.
+        tool: the tool (:class:`~robot_safety.mujoco_world.Tool`).
+        tool_mass: its mass [kg].
+        point_in_tool: the task frame's origin in the tool frame (3,) [m].
+
+    Returns:
+        The model and the task frame's id.
+    """
+    model = model_hat.copy()
+    joint = int(tcp.parentJoint)
+    placement = tcp.placement
+    if tool_mass > 0.0:
+        R = np.array(placement.rotation)
+        payload = pin.Inertia(tool_mass, np.array(placement.act(tool.centre_in_tool)),
+                              R @ np.diag(tool.inertia_about_centre(tool_mass)) @ R.T)
+        model.inertias[joint] = model.inertias[joint] + payload
+    frame = pin.Frame(TASK_FRAME, joint, model.getFrameId(tcp.name),
+                      placement * pin.SE3(np.eye(3), np.asarray(point_in_tool, dtype=float)),
+                      pin.FrameType.OP_FRAME)
+    return model, int(model.addFrame(frame))
+
+
+class MujocoArmWorld(ArmWorld):
+    """MuJoCo's arm behind the :class:`ArmWorld` interface, its contact state from the geometry.
+
+    The TRUE contact state: the engine's summed normal force (``f_c = -sum f_n <= 0``) and the
+    penetration ``x = r - d(c)`` of the tool's contact point ``c`` (a ball tip's centre, a
+    disc's face centre with ``r = 0``) into the TRUE surface, ``xdot = -(n . v_c)``.
+
+    Args:
+        world: the MuJoCo world (its tool and workpieces).
+        surface: the TRUE surface (the world's workpieces as one).
+    """
+
+    def __init__(self, world: Any, surface: Workpiece) -> None:
+        self.mujoco = world
+        self.dt = float(world.dt)
+        self._surface = surface
+        self._radius = float(world.tool.reach)
+        self._q_lower = np.array(world.arm.model.lowerPositionLimit, dtype=float)
+        self._q_upper = np.array(world.arm.model.upperPositionLimit, dtype=float)
+        self.reset(world.q, world.v)
+
+    def reset(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Set the state, held still by the gravity torques (the F/T sensor's tare state)."""
+        self.mujoco.reset(q, v)
+        self.mujoco.hold(self.mujoco.bias_torques())
+        self._update()
+
+    def step(self, tau: np.ndarray) -> None:
+        """Advance one control period with ``tau`` (nv,) [N m] held."""
+        self.mujoco.step(tau)
+        self._update()
+
+    @property
+    def q(self) -> np.ndarray:
+        """Joint positions (nq = nv,)."""
+        return self._q
+
+    @property
+    def v(self) -> np.ndarray:
+        """Joint velocities (nv,)."""
+        return self._v
+
+    @property
+    def p_tcp_in_world(self) -> np.ndarray:
+        """The TCP's TRUE position (3,) [m]."""
+        return self._p_tcp
+
+    @property
+    def at_stop(self) -> bool:
+        """A joint is at or past an end of its range (MuJoCo's soft limits)."""
+        q = self._q
+        return bool(np.count_nonzero(q <= self._q_lower) or np.count_nonzero(q >= self._q_upper))
+
+    @property
+    def contact_point_in_world(self) -> np.ndarray:
+        """The tool's contact point ``c`` (3,) [m] (a ball tip's centre)."""
+        return self._c
+
+    @property
+    def normal_in_world(self) -> np.ndarray:
+        """The TRUE surface's outward normal at the closest point to ``c`` (3,)."""
+        return self._n
+
+    @property
+    def surface(self) -> Workpiece:
+        """The TRUE surface."""
+        return self._surface
+
+    @property
+    def contacts(self) -> int:
+        """Active contact points."""
+        return self._contacts
+
+    def true_state(self) -> AxisState:
+        """Penetration and rate from the TRUE geometry; the engine's summed normal force."""
+        return self._state
+
+    def contact_force_in_world(self) -> np.ndarray:
+        """The engine's summed contact force on the tool, friction included (3,) [N]."""
+        return np.asarray(self.mujoco.contact_force_in_world())
+
+    def ft_force(self) -> np.ndarray:
+        """The wrist F/T sensor's force (3,) [N] in its axes."""
+        return np.asarray(self.mujoco.ft_force())
+
+    def _update(self) -> None:
+        w = self.mujoco
+        self._q, self._v = w.q, w.v
+        self._p_tcp = w.tcp_position_in_world()
+        self._c, v_c = w.tool_point_in_world()
+        d, n = self._surface.signed_distance(self._c)
+        force = w.normal_force()
+        self._n, self._contacts = n, force.contacts
+        self._state = AxisState(self._radius - d, -float(n @ v_c), -force.force)
+
+
+class MujocoPlant(ArmPlant):
+    """A serial arm with MuJoCo as its TRUE world, a wrist F/T sensor, a path along the part.
+
+    The module docstring gives the world, the controller's beliefs, the task and the sensor.
+
+    Attributes:
+        world: the TRUE world (:class:`MujocoArmWorld`).
+        believed_surface: the controller's model of the parts.
+        reference: the tool centre's reference at every control step.
+        wrist: the F/T sensor's compensation.
+    """
+
+    world: MujocoArmWorld
+
+    def __init__(self, cfg: ScenarioConfig) -> None:
+        """Build the MuJoCo world, the sensors, the controller and the task.
+
+        Args:
+            cfg: the scenario; uses ``arm``, ``mujoco``, ``contact``, ``sensor``, ``faults``,
+                ``sim``.
+
+        Raises:
+            ConfigError: a contact law other than Kelvin-Voigt, no workpiece, an unknown robot,
+                frame or tool, a path or a posture that cannot be built.
+            ScenarioError: the tool starts inside the TRUE surface or faces away from it.
+        """
+        from robot_safety.mujoco_world import MujocoWorld, make_tool
+        from robot_safety.paths import SpeedProfile, centre_reference, make_path
+
+        if cfg.contact.true.law != "kelvin_voigt":
+            raise ConfigError(
+                f"contact.true.law: '{cfg.contact.true.law}' does not apply to plant = "
+                f"'mujoco', whose contact is MuJoCo's soft contact calibrated to a spring-"
+                f"damper (Kelvin-Voigt) of contact.true.k and contact.true.b per contact "
+                f"point; use law = 'kelvin_voigt', or plant = 'arm' for other laws")
+        mc, ac = cfg.mujoco, cfg.arm
+        arm, frame = load_arm_and_frame(ac)
+        sizes = {"radius": mc.tool.radius}
+        if mc.tool.shape == "disc":
+            sizes["thickness"] = mc.tool.thickness
+        tool = make_tool(mc.tool.shape, "mujoco.tool.shape", **sizes)
+        radius, point_in_tool = tool.reach, tool.reference_point_in_tool
+        self.tool = tool
+        parts = workpieces_of(mc)
+        self.workpieces = tuple(parts)
+        self._offset = cfg.contact.surface_offset  # [m]
+        true_surface = Assembly(tuple(parts))
+        self.believed_surface = true_surface.shifted(-self._offset)
+        pc = mc.path
+        path = make_path(pc.kind, start=pc.start, end=pc.end, center=pc.center, axis=pc.axis,
+                         length=pc.length)
+        self.path = path
+        self.profile = SpeedProfile(path.length, pc.speed, pc.accel, pc.start_time)
+        self.reference = centre_reference(self.believed_surface, path, self.profile, radius,
+                                          cfg.sim.dt, cfg.sim.n_steps)
+        ref = self.reference
+        n0, c0 = ref.normal[0], ref.centre[0]
+        self._normal_in_world = n0.copy()
+        # the tool's contact point mc.start_gap above the believed surface, its axis along -n
+        tcp_start = c0 + mc.start_gap * n0 - radius * n0
+        if ac.q0:
+            q0 = start_posture(arm, ac.q0)
+        else:
+            from robot_safety.ik import find_start_posture
+
+            spec = None if ac.urdf else robot_spec(ac.robot)
+            # from the spec's posture (elbow up, tool down) when there is one: the nearest
+            # solution, not a far branch found from the neutral configuration
+            q_initial = start_posture(arm, spec.q0) if spec is not None and spec.q0 else None
+            try:
+                q0 = find_start_posture(arm, frame, n0, tcp_start, q_initial=q_initial).q
+            except ConfigError as exc:
+                raise ConfigError(str(exc).replace("arm.tcp_start", "mujoco.path.start", 1)
+                                  ) from None
+        self._setup_arm(cfg, arm, frame, q0)
+        fid = self._fid
+        model_hat, task_fid = controller_model(self._model_hat, arm.model.frames[fid], tool,
+                                               mc.tool.mass, point_in_tool)
+        self._model_hat = model_hat
+        try:
+            world = MujocoWorld(
+                arm, frame, workpieces=parts, tool=tool, stiffness=cfg.contact.true.k,
+                damping=cfg.contact.true.b, friction=mc.friction, dt=self.dt,
+                substeps=mc.substeps, armature=mc.armature, joint_damping=mc.joint_damping,
+                frictionloss=mc.frictionloss, tool_mass=mc.tool.mass,
+                package_dirs=ac.package_dirs)
+        except ConfigError as exc:
+            message = str(exc)
+            for arg, key in _WORLD_KEYS.items():
+                if message.startswith(arg + ":"):
+                    message = key + message[len(arg):]
+                    break
+            raise ConfigError(message) from None
+        self.world = MujocoArmWorld(world, true_surface)
+        self._radius = radius
+
+        data = self._model.createData()
+        pin.framesForwardKinematics(self._model, data, q0)
+        R0 = np.array(data.oMf[fid].rotation)
+        check_tool_facing(R0, n0, frame, f"the believed normal {np.round(n0, 4).tolist()} at "
+                          f"mujoco.path.start", "change arm.q0")
+        self._R_start = R0
+        self._axis_gain = (1.0 - math.exp(-self.dt / pc.normal_smoothing)
+                           if pc.normal_smoothing > 0.0 else 1.0)
+        self.world.reset(q0, np.zeros(self._nv))
+        x_start = self.world.true_state().x
+        if x_start > MAX_START_PENETRATION:
+            raise ScenarioError(
+                f"the tool starts {x_start * 1e3:.3f} mm inside the TRUE surface (at most "
+                f"{MAX_START_PENETRATION * 1e3:.1f} mm allowed): raise mujoco.start_gap (= "
+                f"{mc.start_gap} m) above contact.surface_offset (= {self._offset} m), or move "
+                f"mujoco.path.start / arm.q0")
+        self.controller = ArmController(
+            model_hat, task_fid, axis_mass=ac.axis_mass, kp_pose=ac.kp_pose, kd_pose=ac.kd_pose,
+            kp_posture=ac.kp_posture, kd_posture=ac.kd_posture, q_posture=q0,
+            normal_in_world=n0, p_ref_in_world=c0, R_ref_in_world=R0)
+        self._task_fid = task_fid
+        self._pd_ref = ac.kp_pose * ref.centre + ac.kd_pose * ref.velocity  # kp c + kd v
+        self._kp_ref = ac.kp_pose * ref.centre  # the same at rest
+        # joint-sensor noise seen on the contact axis at the start posture: |J_n| sigma
+        data_hat = model_hat.createData()
+        jac = pin.computeFrameJacobian(model_hat, data_hat, q0, task_fid,
+                                       pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        jn0 = jac[:3].T @ n0
+        err = ac.model_error
+        self.axis_noise_std = (float(np.linalg.norm(jn0)) * err.q_noise_std,
+                               float(np.linalg.norm(jn0)) * err.v_noise_std)
+        self.wrist = WristForceTorqueCompensation(mc.tool.mass)
+        if mc.accel_lowpass_hz >= 0.5 / self.dt:
+            raise ConfigError(f"mujoco.accel_lowpass_hz: {mc.accel_lowpass_hz:g} Hz is at or "
+                              f"above the Nyquist rate {0.5 / self.dt:g} Hz of sim.dt")
+        self._accel_gain = a = lowpass_gain(mc.accel_lowpass_hz, self.dt)
+        # the reading's noise: the sensor's and the inertia compensation's (the noise of the
+        # measured normal velocity, differenced and low-passed: a variance gain 2 a^2 / (2 - a))
+        sigma_inertia = (mc.tool.mass * self.axis_noise_std[1] / self.dt
+                         * math.sqrt(2.0 * a * a / (2.0 - a)))
+        self.force_noise_std = math.hypot(ac.model_error.force_noise_std, sigma_inertia)
+        check_integrable(KelvinVoigt(cfg.contact.true.k, cfg.contact.true.b), cfg.f_limit,
+                         self.mass, self.dt, "raise arm.axis_mass to at least {mass} kg or "
+                         "shorten sim.dt by a factor of at least {factor}")
+        self._path_kind = path.kind
+        self._inv_dt = 1.0 / self.dt
+        # the normal turns only on a curved part or around a box's edges
+        self._curved = not all(isinstance(w, Plane) for w in parts)
+        self.reset(np.random.default_rng(cfg.seed))
+
+    # ------------------------------------------------------------------ AxisPlant
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Back to the start at rest in free space; the F/T sensor is tared at the first sample.
+
+        Args:
+            rng: generator of every measurement noise sample of the episode.
+        """
+        self._k = 0
+        self._k_path = 0  # the path's clock [steps]: paused while the filter holds
+        self._holding = False
+        self._tare_pending = True
+        self._f_wrist = 0.0
+        self._path_sq, self._path_steps, self._path_max = 0.0, 0, 0.0
+        self._a_tool = np.zeros(3)  # the tool centre's acceleration estimate [m/s^2]
+        self._n_axis = self._normal_in_world.copy()  # the normal the tool axis follows
+        self._n_last = self._normal_in_world.copy()
+        self._axis_key = self._n_axis.tobytes()
+        self._R_ref = self._R_start
+        self._v_tool = np.zeros(3)
+        super().reset(rng)
+
+    def hold_task(self, holding: bool) -> None:
+        """Pause the path while the safety filter's fallback acts (a feed hold)."""
+        self._holding = holding
+
+    def step(self, u: float) -> None:
+        """Apply the commanded normal force ``u`` [N] (``> 0`` pushes into the surface).
+
+        The path's clock advances unless the filter holds (:meth:`hold_task`).
+        """
+        self._k += 1
+        if not self._holding:
+            self._k_path += 1
+        super().step(u)
+
+    def extras(self) -> dict[str, np.ndarray]:
+        """The TRUE state now: ``q``, ``v``, ``p_tcp``, and the task's signals.
+
+        Returns:
+            Also ``path_error`` [m] (the tangential error of the tool's centre from its
+            reference), ``path_ref`` (3,) [m] (the reference), ``normal_true`` (3,) (the TRUE
+            surface's normal at the tool), ``contacts`` (active contact points) and
+            ``f_wrist`` [N] (the compensated F/T reading on the believed normal, before the
+            force sensor's noise, filter, delay and faults).
+        """
+        world = self.world
+        return {"q": world.q.copy(), "v": world.v.copy(), "p_tcp": world.p_tcp_in_world.copy(),
+                "path_error": np.array(self._path_error), "path_ref": self._c_ref.copy(),
+                "normal_true": world.normal_in_world.copy(),
+                "contacts": np.array(world.contacts), "f_wrist": np.array(self._f_wrist)}
+
+    def constants(self) -> dict[str, np.ndarray]:
+        """The workpieces (TRUE poses), the tool, the start normal and the arm.
+
+        Returns:
+            ``normal`` (3,) (the believed normal at the path's start), ``plane_point`` (3,) [m]
+            (the TRUE surface point below the tool's start), the arrays of
+            :func:`~robot_safety.workpiece.workpiece_arrays`, ``tool_shape``, ``tool_size``
+            (radius, thickness) [m], ``path_kind`` and :meth:`ArmPlant.arm_constants`.
+        """
+        ref_c = self.reference.centre[0]
+        true_point = self.world.surface.closest_point(ref_c)
+        thickness = float(getattr(self.tool, "thickness", 0.0))
+        radius = float(getattr(self.tool, "radius", 0.0))
+        return {"normal": self._normal_in_world.copy(), "plane_point": true_point,
+                **workpiece_arrays(self.workpieces), "tool_shape": np.array(self.tool.shape),
+                "tool_size": np.array([radius, thickness]),
+                "path_kind": np.array(self._path_kind), **self.arm_constants()}
+
+    def counters(self) -> dict[str, int]:
+        """The arm's counters, the path error [um] and MuJoCo's warnings."""
+        rms = math.sqrt(self._path_sq / self._path_steps) if self._path_steps else 0.0
+        warnings = sum(self.world.mujoco.mujoco_warnings().values())
+        return {**super().counters(), "path_error_rms_um": int(round(1e6 * rms)),
+                "path_error_max_um": int(round(1e6 * self._path_max)),
+                "mujoco_warnings": int(warnings)}
+
+    # ------------------------------------------------------------------ internals
+
+    def _sensed_force(self) -> float:
+        """The compensated wrist reading on the believed normal (0 before the tare)."""
+        return self._f_wrist
+
+    def _sense(self) -> None:
+        """Encoders, the controller's kinematics, the believed contact, the task, the F/T."""
+        world, sensors, controller = self.world, self.sensors, self.controller
+        q_m, v_m = sensors.read_joints(world.q, world.v)
+        controller.observe(q_m, v_m, sensors.z_m)
+        c_hat, v_hat = controller.p_in_world, controller.twist[:3]
+        surface = self.believed_surface
+        d, n = surface.signed_distance(c_hat)
+        ref = self.reference
+        k = min(self._k_path, len(ref.t) - 1)
+        c_ref = ref.centre[k]
+        # the normal's turn along the tool's motion: c = ndot . v, ndot by a backward
+        # difference of the believed normal (module docstring)
+        curvature = 0.0
+        if self._curved:
+            dn = n - self._n_last
+            if float(dn @ dn) < MAX_NORMAL_STEP**2:  # else a corner: no curvature to feed
+                curvature = float(dn @ v_hat) * self._inv_dt
+        self._n_last = n
+        # the tool axis follows the believed normal at the tool, low-passed
+        m = self._n_axis + self._axis_gain * (n - self._n_axis)
+        m /= math.sqrt(float(m @ m))
+        key = m.tobytes()
+        if key != self._axis_key:  # it turned: a new orientation reference
+            self._R_ref, self._axis_key = turn_tool_axis(self._R_start, -m), key
+        self._n_axis = m
+        # held: the reference stays where it is, at rest (no velocity feed-forward)
+        pd_ref = self._kp_ref[k] if self._holding else self._pd_ref[k]
+        controller.track(n, pd_ref, self._R_ref, curvature)
+        R_hat = controller.R_in_world
+        reading = world.ft_force()
+        if self._tare_pending:  # at rest in free space: the episode's first sample
+            self.wrist.tare(reading, R_hat)
+            self._tare_pending = False
+        elif self._accel_gain == 1.0:  # its acceleration: the velocity differenced
+            self._a_tool = (v_hat - self._v_tool) * self._inv_dt
+        else:  # ... and low-passed
+            self._a_tool += self._accel_gain * ((v_hat - self._v_tool) * self._inv_dt
+                                                - self._a_tool)
+        self._v_tool = v_hat  # a view of this period's own twist
+        self._f_wrist = self.wrist.normal_force(reading, R_hat, self._a_tool, n)
+        f_meas = sensors.read_force(self._f_wrist)
+        self._f_meas = f_meas
+        self._meas = AxisState(self._radius - d, -float(n @ controller.twist[:3]), f_meas)
+        # the tangential error of the TRUE tool centre from the reference
+        n_ref = ref.normal[k]
+        e = c_ref - world.contact_point_in_world
+        e -= (e @ n_ref) * n_ref
+        err = math.sqrt(float(e @ e))
+        self._path_error, self._c_ref = err, c_ref
+        if self._path_kind == "none" or ref.moving[k]:
+            self._path_sq += err * err
+            self._path_steps += 1
+            self._path_max = max(self._path_max, err)

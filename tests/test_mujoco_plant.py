@@ -1,0 +1,316 @@
+"""The MuJoCo plant: configs, the wrist F/T sensor in the loop, closed-loop presses and wipes,
+paths on workpieces, replays, and the cross-check against the own arm plant."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+pytest.importorskip("mujoco")
+pin = pytest.importorskip("pinocchio")
+
+from robot_safety.config import bundled_configs, load_config  # noqa: E402
+from robot_safety.errors import ConfigError, ScenarioError  # noqa: E402
+from robot_safety.paths import ArcPath, LinePath, SpeedProfile, lift_to_offset  # noqa: E402
+from robot_safety.plants import make_plant  # noqa: E402
+from robot_safety.plants.arm_sensors import WristForceTorqueCompensation  # noqa: E402
+from robot_safety.plants.mujoco import MujocoPlant, turn_tool_axis  # noqa: E402
+from robot_safety.sim import run_filter  # noqa: E402
+from robot_safety.workpiece import (  # noqa: E402
+    Assembly,
+    Box,
+    Cylinder,
+    Plane,
+    Sphere,
+    rotation_from_rpy,
+    workpiece_arrays,
+    workpieces_from_arrays,
+)
+
+MUJOCO_CONFIGS = sorted(name for name, path in bundled_configs().items()
+                        if 'plant = "mujoco"' in path.read_text(encoding="utf-8"))
+NOISE_FREE = ["arm.model_error.force_noise_std=0.0", "arm.model_error.q_noise_std=0.0",
+              "arm.model_error.v_noise_std=0.0"]
+
+
+def test_the_bundled_mujoco_scenarios_exist_and_build() -> None:
+    assert {"panda_mj_press", "panda_mj_wipe", "panda_mj_cylinder", "ur5_mj_wipe",
+            "surfaces_mujoco"} <= set(MUJOCO_CONFIGS)
+    for name in MUJOCO_CONFIGS:
+        cfg = load_config(name)
+        plant = make_plant(cfg)
+        assert isinstance(plant, MujocoPlant) and cfg.plant == "mujoco"
+        # out of contact at the start, the tool above the believed surface by the gap
+        assert plant.true_state().x < 0.0 and plant.true_state().f == 0.0
+        assert plant.measured().x == pytest.approx(-cfg.mujoco.start_gap, abs=5e-4)
+        assert cfg.filter.barrier == "force_bound"
+
+
+def test_config_errors_name_their_keys() -> None:
+    with pytest.raises(ConfigError, match=r"contact\.true\.law: 'hunt_crossley' does not apply"):
+        make_plant(load_config("panda_mj_press", ["contact.true.law=\"hunt_crossley\"",
+                                                  "contact.true.n=1.2"]))
+    with pytest.raises(ConfigError, match=r"mujoco: no workpiece"):
+        make_plant(load_config("panda_mj_press", ["mujoco.plane.enabled=false"]))
+    with pytest.raises(ConfigError, match=r"arm\.plane: does not apply to plant = 'mujoco'"):
+        load_config("panda_mj_press", ["arm.plane.gap=0.01"])
+    with pytest.raises(ConfigError, match=r"\[mujoco\] section applies to plant = 'mujoco'"):
+        load_config("panda_case2", ["mujoco.friction=0.5"])
+    with pytest.raises(ConfigError, match=r"mujoco\.substeps"):
+        make_plant(load_config("panda_mj_press", ["contact.true.k=1e8"]))
+    with pytest.raises(ScenarioError, match=r"inside the TRUE surface"):
+        make_plant(load_config("panda_mj_press", ["contact.surface_offset=0.006"]))
+
+
+# ------------------------------------------------------------------------- the wrist F/T sensor
+
+
+def test_wrist_compensation_recovers_the_contact_force_exactly() -> None:
+    """Synthetic readings F_s = R^T (m (a - g) - F_c) + b: the compensation returns F_c."""
+    rng = np.random.default_rng(3)
+    m, g = 0.35, np.array([0.0, 0.0, -9.81])
+    bias = rng.normal(size=3)
+    comp = WristForceTorqueCompensation(m)
+    R0 = pin.exp3(rng.normal(size=3))
+    comp.tare(R0.T @ (-m * g) + bias, R0)
+    for _ in range(20):
+        R = pin.exp3(rng.normal(size=3))
+        a, f_contact, n = rng.normal(size=3), rng.normal(scale=5.0, size=3), rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        reading = R.T @ (m * (a - g) - f_contact) + bias
+        np.testing.assert_allclose(comp.contact_force_in_world(reading, R, a), f_contact,
+                                   atol=1e-12)
+        assert comp.normal_force(reading, R, a, n) == pytest.approx(-n @ f_contact, abs=1e-12)
+
+
+def test_the_wrist_sensor_is_tared_in_free_space_and_reads_the_press() -> None:
+    """The loop's measured force is the tared, compensated F/T reading on the believed normal."""
+    cfg = load_config("panda_mj_press", [*NOISE_FREE, "mujoco.tool.mass=0.5"])
+    plant = make_plant(cfg)
+    assert plant.measured().f == 0.0  # tared at the first sample: at rest in free space
+    raw = plant.world.ft_force()
+    assert np.linalg.norm(raw) == pytest.approx(0.5 * 9.81, rel=1e-9)  # the tool's weight
+    free, press = [], []
+    for k in range(2500):
+        plant.step(6.0)  # approach, impact, then a static press at ~ -6 N
+        f_true, f_meas = plant.true_state().f, plant.measured().f
+        (free if f_true == 0.0 else press).append((k, f_true, f_meas))
+    # free space: the weight's turn and the tool's inertia compensated to millinewtons
+    assert max(abs(f) for _, _, f in free) < 0.02
+    static = [(ft, fm) for k, ft, fm in press if k > 2000]
+    # -u plus the controller's model error m_d n . da (its gravity and the unknown armature)
+    assert static[-1][0] == pytest.approx(-6.0, abs=1.5)
+    assert max(abs(fm - ft) for ft, fm in static) < 2e-3
+    assert plant.extras()["f_wrist"] == pytest.approx(plant.measured().f)
+
+
+def test_sensor_keys_apply_to_the_wrist_reading() -> None:
+    """f_meas = the compensated wrist reading, delayed (sensor.*) and biased (faults.*)."""
+    plant = make_plant(load_config("panda_mj_press", [*NOISE_FREE, "faults.force_bias_N=0.5",
+                                                      "sensor.force_delay_steps=3"]))
+    wrist, meas = [], []
+    for _ in range(400):
+        plant.step(5.0)
+        wrist.append(plant.extras()["f_wrist"])
+        meas.append(plant.measured().f)
+    assert min(wrist) < -3.0
+    np.testing.assert_allclose(np.array(meas[3:]), np.array(wrist[:-3]) + 0.5, atol=1e-12)
+
+
+# ------------------------------------------------------------------------- closed loops
+
+
+@pytest.fixture(scope="module")
+def press_run():
+    cfg = load_config("panda_mj_press", ["sim.duration=1.5"])
+    return cfg, run_filter(cfg, "cbf")
+
+
+def test_a_short_closed_loop_press_is_safe_and_its_true_force_is_the_engines(press_run) -> None:
+    cfg, run = press_run
+    traj = run.final.trajectory
+    assert run.final.stop_reason == "horizon"
+    assert np.min(traj["f_true"]) < -7.0  # it pressed to near the limit
+    assert np.all(traj["f_true"] >= cfg.f_limit - 0.05)
+    # the TRUE force is the engine's: re-run the plant open loop on the applied torques
+    plant = make_plant(cfg)
+    plant.reset(np.random.default_rng([cfg.seed, 0]))
+    for k in range(200):
+        assert plant.true_state().f == traj["f_true"][k]
+        assert plant.world.mujoco.normal_force().force == -traj["f_true"][k]
+        plant.world.step(traj["tau"][k])
+    assert traj["contacts"].max() == 1
+
+
+def test_a_wipe_tracks_its_path_across_the_plane() -> None:
+    cfg = load_config("panda_mj_wipe", ["sim.duration=3.0", "mujoco.box.enabled=false",
+                                        "mujoco.path.start_time=1.5",
+                                        "mujoco.path.end=[0.5, 0.0, 0.15]"])
+    run = run_filter(cfg, "none")
+    traj, counters = run.final.trajectory, run.final.counters
+    moving = traj["t"] >= 1.5
+    assert np.all(traj["contacts"][moving] == 1)  # pressed all along
+    distance = traj["p_tcp"][moving][-1, 1] - traj["p_tcp"][moving][0, 1]
+    assert distance > 0.06  # it moved 8 cm along y (less the lag)
+    # the tangential error: the controller's model error (~1.6 mm static), the unknown joint
+    # friction and armature (~0.6 mm) and the surface's friction (mu f_n = 0.5 x 12 N against
+    # the task stiffness, ~2 mm): millimetres (measured 5.1 mm RMS, 5.6 mm max)
+    assert 1000 < counters["path_error_rms_um"] < 7000
+    assert counters["path_error_max_um"] < 9000
+    assert counters["path_error_rms_um"] == pytest.approx(
+        1e6 * math.sqrt(np.mean(traj["path_error"][traj["t"] > 1.5] ** 2)), rel=0.05)
+
+
+def test_a_replay_of_a_mujoco_run_draws_its_workpieces(tmp_path, press_run) -> None:
+    from robot_safety.output import trajectory_arrays, write_trajectory
+    from robot_safety.replay import load_replay_trajectory, write_replay
+
+    cfg, run = press_run
+    arrays = trajectory_arrays(run, cfg)
+    write_trajectory(tmp_path / "trajectory.npz", arrays)
+    traj = load_replay_trajectory(tmp_path / "trajectory.npz")
+    assert [w.shape for w in traj["workpieces"]] == ["plane"]
+    assert traj["tool"] == ("sphere", 0.01, 0.0) and traj["normal_true"].shape == (1500, 3)
+    page = write_replay({"cbf": arrays}, tmp_path / "replay.html", fps=10.0)
+    paths = {c.get("path", "") for c in _commands(page.read_text(encoding="utf-8"))}
+    assert "/meshcat/replay/cbf/workpieces/0_plane" in paths
+    assert "/meshcat/replay/cbf/tool/shape" in paths
+    assert not any(p.endswith("/surface") for p in paths)  # the workpieces replace the patch
+
+
+def _commands(page: str) -> list[dict]:
+    import base64
+    import gzip
+    import json
+    import re
+
+    import umsgpack
+
+    block = re.search(r"var REPLAY_STEPS = (\[.*?\n\]);", page, re.S)
+    assert block is not None
+    steps = json.loads(block.group(1))
+    return [umsgpack.unpackb(base64.b64decode(s[1]) if s[0] == "cmd"
+                             else gzip.decompress(base64.b64decode(s[1])))
+            for s in steps if s[0] in ("cmd", "gz")]
+
+
+def test_the_replay_draws_boxes_cylinders_and_spheres(tmp_path) -> None:
+    from robot_safety.replay import _add_workpieces, _Scene
+
+    parts = [Plane((0.0, 0.0, 0.0)), Box((0.5, 0.0, 0.01), (0.1, 0.05, 0.01)),
+             Cylinder((0.5, 0.0, 0.1), (0.0, 1.0, 0.0), 0.1, 0.2), Sphere((0.3, 0.0, 0.1), 0.05)]
+    scene = _Scene()
+    _add_workpieces(scene, "/meshcat/replay/a/workpieces", {
+        "workpieces": parts, "p_tcp": np.zeros((3, 3)), "normal": np.array([0.0, 0.0, 1.0])})
+    assert len(scene.steps) == 8  # one object and one pose each
+
+
+# ------------------------------------------------------------------------- geometry and paths
+
+
+def test_workpiece_arrays_round_trip() -> None:
+    parts = [Plane((0.1, 0.2, 0.3), (0.0, 0.6, 0.8)),
+             Box((0.5, 0.0, 0.01), (0.1, 0.05, 0.01), tuple(map(tuple, rotation_from_rpy(
+                 (0.1, 0.2, 0.3))))),
+             Cylinder((0.5, 0.0, 0.1), (1.0, 1.0, 0.0), 0.1, 0.2), Sphere((0.3, 0.0, 0.1), 0.05)]
+    back = workpieces_from_arrays(workpiece_arrays(parts))
+    rng = np.random.default_rng(0)
+    for a, b in zip(parts, back, strict=True):
+        for p in rng.normal(scale=0.3, size=(10, 3)):
+            assert a.signed_distance(p).distance == pytest.approx(b.signed_distance(p).distance,
+                                                                  abs=1e-12)
+
+
+def test_an_assembly_is_the_nearest_part() -> None:
+    table = Plane((0.0, 0.0, 0.0))
+    plate = Box((0.0, 0.05, 0.0015), (0.1, 0.05, 0.0015))
+    both = Assembly((table, plate))
+    assert both.signed_distance(np.array([0.0, -0.05, 0.01])).distance == pytest.approx(0.01)
+    assert both.signed_distance(np.array([0.0, 0.05, 0.01])).distance == pytest.approx(0.007)
+    moved = both.shifted(0.001)
+    assert moved.signed_distance(np.array([0.0, 0.05, 0.01])).distance == pytest.approx(0.006)
+
+
+def test_the_speed_profile_is_trapezoidal() -> None:
+    prof = SpeedProfile(length=0.1, speed=0.05, accel=0.5, start_time=1.0)
+    t = np.linspace(0.0, 5.0, 50001)
+    s = prof(t)
+    v = np.gradient(s, t)
+    assert s[0] == 0.0 and s[-1] == pytest.approx(0.1)
+    assert np.max(v) == pytest.approx(0.05, rel=1e-3)
+    assert prof.duration == pytest.approx(0.1 + 2.0)  # ramp 0.1 s, cruise 1.9 s
+    assert np.all(np.diff(s) >= -1e-15)
+    short = SpeedProfile(length=0.001, speed=0.05, accel=0.5)
+    assert short.peak_speed == pytest.approx(math.sqrt(0.5 * 0.001))
+
+
+def test_the_centre_rolls_over_a_plate_edge_continuously() -> None:
+    table = Plane((0.0, 0.0, 0.0))
+    plate = Box((0.0, 0.05, 0.0015), (0.1, 0.05, 0.0015))
+    surface, r = Assembly((table, plate)), 0.01
+    up = np.array([0.0, 0.0, 1.0])
+    ys = np.linspace(-0.02, 0.02, 401)
+    cs = np.array([lift_to_offset(surface, np.array([0.0, y, 0.0]), r, up)[0] for y in ys])
+    for c in cs:
+        assert surface.signed_distance(c).distance == pytest.approx(r, abs=1e-9)
+    np.testing.assert_allclose(cs[:, 1], ys, atol=1e-12)  # lifted straight up
+    assert cs[0, 2] == pytest.approx(r) and cs[-1, 2] == pytest.approx(0.003 + r)
+    assert np.max(np.abs(np.diff(cs[:, 2]))) < 1e-3  # continuous over the corner and edge
+
+
+def test_an_arc_follows_a_cylinder() -> None:
+    cyl = Cylinder((0.5, 0.0, 0.05), (0.0, 1.0, 0.0), 0.1, 0.15)
+    start = np.array([0.5 - 0.1 * math.sin(0.4), 0.0, 0.05 + 0.1 * math.cos(0.4)])
+    arc = ArcPath(tuple(start), (0.5, 0.0, 0.05), (0.0, 1.0, 0.0), 0.08)
+    s = np.linspace(0.0, 0.08, 9)
+    pts = arc.points(s)
+    np.testing.assert_allclose(np.linalg.norm(pts[:, [0, 2]] - [0.5, 0.05], axis=1), 0.1)
+    assert pts[-1, 0] > pts[0, 0]  # right hand about +y: towards +x over the top
+    dirs = arc.lift_directions(s, cyl.signed_distance(start).normal_in_world)
+    for p, u in zip(pts, dirs, strict=True):
+        c, n = lift_to_offset(cyl, p, 0.01, u)
+        np.testing.assert_allclose(c, p + 0.01 * u, atol=1e-12)
+        np.testing.assert_allclose(n, u, atol=1e-12)
+    with pytest.raises(ConfigError, match="end"):
+        LinePath((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def test_the_tool_axis_turns_by_the_smallest_rotation() -> None:
+    R0 = pin.exp3(np.array([0.3, -0.2, 0.5]))
+    target = np.array([0.2, -0.4, -0.9])
+    target /= np.linalg.norm(target)
+    R = turn_tool_axis(R0, target)
+    np.testing.assert_allclose(R[:, 2], target, atol=1e-12)
+    axis = pin.log3(R @ R0.T)
+    assert abs(axis @ R0[:, 2]) < 1e-12 and abs(axis @ target) < 1e-12  # about z x target
+    np.testing.assert_allclose(turn_tool_axis(R0, R0[:, 2]), R0)
+
+
+def test_a_cylinder_press_follows_the_turning_normal() -> None:
+    cfg = load_config("panda_mj_cylinder", ["sim.duration=5.0", "mujoco.path.start_time=3.0",
+                                            "mujoco.path.speed=0.05"])
+    run = run_filter(cfg, "none")
+    traj = run.final.trajectory
+    assert run.final.stop_reason == "horizon"
+    n = traj["normal_true"]
+    turned = math.degrees(math.acos(float(n[0] @ n[-1])))
+    assert turned > 40.0  # the arc turns the normal by 50 degrees (the tool lags behind)
+    assert run.final.counters["path_error_max_um"] < 10000
+
+
+# ------------------------------------------------------------------------- the cross-check
+
+
+def test_the_own_arm_plant_and_mujoco_agree_on_a_frictionless_press() -> None:
+    """docs/method.md "Cross-check": idealised worlds give the same TRUE force within 1 mN."""
+    from robot_safety.crosscheck import cross_check
+
+    check = cross_check("none", duration=1.5)
+    assert np.min(check.f_arm) < -5.0  # contact exercised: the impact and the ramp
+    assert check.max_N < 1e-3
+    assert check.rms_N < 1e-4
+    assert check.violations_arm == check.violations_mujoco

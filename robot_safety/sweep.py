@@ -677,7 +677,7 @@ def _file_columns(path: Path, study: Study) -> list[str]:
     if path.is_file():
         with path.open(newline="", encoding="utf-8") as fh:
             header = next(csv.reader(fh), None)
-        if _earlier_header(header, columns):
+        if header is not None and _earlier_header(header, columns):
             return header
     return columns
 

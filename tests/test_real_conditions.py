@@ -85,18 +85,23 @@ def test_damping_beyond_what_the_filter_accepts_makes_it_hold():
     assert held["damping within |h_0'| / alpha_1"] is False
 
 
-def test_a_bias_is_tared_in_free_space_and_reported():
-    """A 0.2 N bias: the first 50 readings in free space estimate it within the noise of their
-    mean (0.02 / sqrt(50) = 0.003 N; 5 of those), and the filter's readings are corrected."""
+@pytest.mark.parametrize("bias", [0.2, -0.3])
+def test_a_bias_is_tared_in_free_space_and_reported(bias):
+    """A bias of either sign: the first 50 readings in free space estimate it within the noise
+    of their mean (0.02 / sqrt(50) = 0.003 N; 5 of those), and the filter's readings are
+    corrected. A push-like bias (negative: the sensor reads a press in free space) is not a
+    contradiction of the bound while the tare is pending: nothing is certified against an
+    untared reading, so the safeguard does not fall back at the first step."""
     cfg, filt, ep = first_episode("paper_case2", "gpracbf", "filter.barrier=force_bound",
-                                  "faults.force_bias_N=0.2", "point_mass.x0=-0.002",
+                                  f"faults.force_bias_N={bias}", "point_mass.x0=-0.002",
                                   duration=0.3)
     assert filt.tared
-    assert filt.bias == pytest.approx(0.2, abs=5 * SENSOR_NOISE / np.sqrt(50))
+    assert filt.bias == pytest.approx(bias, abs=5 * SENSOR_NOISE / np.sqrt(50))
     tr = ep.trajectory
-    # the tool waited in free space for the tare: no approach in the first 50 steps (the
-    # untared +0.2 N reads as a pull, so it drifts back a little)
+    # the tool waited in free space for the tare: no approach in the first 50 steps
     assert float(np.max(tr["x_true"][:50] - tr["x_true"][0])) <= 1e-9
+    assert np.all(np.isnan(tr["f_bound"][:49]))  # the 50th reading completes the tare
+    assert not np.any(tr["fallback"]), "the safeguard fell back on the untared reading"
     filt.end_episode([], cfg.sim.dt, np.random.default_rng(0))
     held = {a.name: (a.held, a.detail) for a in filt.assumptions()}
     assert held["force sensor unbiased"][0] is True

@@ -480,7 +480,8 @@ class ForceBoundFilter(SafetyFilter):
                 self._tare_n += 1
                 if self._tare_n == self.tare_steps:
                     self.bias = self._tare_sum / self._tare_n
-            return meas
+            if self._tare_n < self.tare_steps:
+                return meas
         if self.bias == 0.0:
             return meas
         return AxisState(meas.x, meas.xdot, meas.f - self.bias)
@@ -568,6 +569,9 @@ class ForceBoundFilter(SafetyFilter):
         """The SOCP from the barrier terms ``(h0, h0', h0'', psi)`` (see the module docstring)."""
         _, dh0, ddh0, psi = t
         v, f, mass, alpha1, alpha2 = meas.xdot, meas.f, self.mass, self.alpha1, self.alpha2
+        waiting = self.taring(x)
+        if waiting:  # in free space with the sensor's zero not known yet: no force acts there
+            f = 0.0
         g = dh0 / alpha1
         m0, m1, r00, r01, r11 = self.accel_gp.predict_values(meas.x, v)
         a = dh0 * v + ddh0 * v * v / alpha1 + g * (f / mass + m0) + alpha2 * psi
@@ -585,7 +589,7 @@ class ForceBoundFilter(SafetyFilter):
             # before it is learned) costs little speed: an acceleration error d leaves the
             # rate d / speed_gain above the envelope. Until the tare is taken the tool waits in
             # free space (no approach on an untared sensor)
-            v_max, dv_max = (0.0, 0.0) if self.taring(x) else self.speed_envelope(x)
+            v_max, dv_max = (0.0, 0.0) if waiting else self.speed_envelope(x)
             u_cap = (self.cfg.speed_gain * (v_max - v) + dv_max * v - f / mass - m0) / gain
             u_hi = min(u_hi, max(u_cap, self.u_min))
         ag = abs(g)
@@ -613,9 +617,12 @@ class ForceBoundFilter(SafetyFilter):
         except Exception as exc:  # a backend failure must not stop the robot: fall back
             log.warning("%s: solver failed (%s); applying the fallback input", self.name, exc)
             sol = finalize(prob, None, f"solver error: {type(exc).__name__}", "error", 0.0)
+        # while the tool waits in free space for the tare, the reading still carries the
+        # sensor's bias: nothing is certified against it until its zero is known
+        f_bound = math.nan if self.taring(x) else self.certified_force(x, v, value, dl)
         return FilterOutput(u=sol.u, feasible=sol.feasible, h=t[0],
                             constraint=sol.constraint, gp_mu=mu, gp_sigma=sd,
-                            status=sol.status, f_bound=self.certified_force(x, v, value, dl),
+                            status=sol.status, f_bound=f_bound,
                             f_bound_noise=math.hypot(self.sigma_x * dl,
                                                      self.damping_at(x) * self.sigma_v))
 

@@ -404,13 +404,13 @@ def test_page_renders_in_chromium(single_page, tmp_path):
 
 
 def test_an_archive_that_expands_too_far_is_refused_before_loading(tmp_path, monkeypatch):
-    import robot_safety.replay as replay
+    import robot_safety.replay.trajectory as replay_trajectory
 
     path = tmp_path / "bomb.npz"
     np.savez_compressed(path, q=np.zeros((200_000, 7)))  # 11 MB of zeros, ~30 kB on disk
-    monkeypatch.setattr(replay, "MAX_TRAJECTORY_BYTES", 1_000_000)
+    monkeypatch.setattr(replay_trajectory, "MAX_TRAJECTORY_BYTES", 1_000_000)
     with pytest.raises(InputError, match="expands to"):
-        replay.load_replay_trajectory(path)
+        replay_trajectory.load_replay_trajectory(path)
 
 
 def test_the_placements_are_those_the_visualizer_sends(trajectory):

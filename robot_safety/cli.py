@@ -379,7 +379,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from robot_safety.fileio import shown
     from robot_safety.runner import MAX_FOLDER_NAME
     from robot_safety.sweep import Study, parse_vary, run_sweep, validate_study
-    from robot_safety.sweep_report import filter_verdict
+    from robot_safety.sweep.report import filter_verdict
 
     cfg = load_config(args.config, args.overrides)
     vary = {**parse_vary(cfg.sweep.vary), **parse_vary(args.vary)}  # --vary replaces a key

@@ -21,7 +21,7 @@ from robot_safety.plots import (  # noqa: E402
     gp_figure,
     margin_figure,
 )
-from robot_safety.sweep_report import (  # noqa: E402
+from robot_safety.sweep.report import (  # noqa: E402
     distributions_figure,
     p_violation_figure,
     vs_parameters_figure,

@@ -192,7 +192,7 @@ def test_statistics_per_value_of_a_choice_key():
                                      ((0.03, 0.2), "inc"), ((0.051, 0.3), "bad"),
                                      ((0.0, 0.05), "ok")])
 def test_verdict_against_delta(ci, css):
-    from robot_safety.sweep_report import verdict
+    from robot_safety.sweep.report import verdict
 
     assert verdict(ci)[0] == css
 
@@ -332,7 +332,7 @@ def test_a_sweep_joins_a_running_cluster(tmp_path):
 
 
 def test_runs_that_never_touched_are_counted_apart(tmp_path):
-    from robot_safety.sweep_report import render_sweep_report
+    from robot_safety.sweep.report import render_sweep_report
 
     s = study(filters=("acbf",), runs=3, vary=(("contact.true.n", "uniform(0.9, 1.5)"),))
     rows = [{"run": i, "filter": "acbf", "completed": "True", "diverged": "False",
@@ -353,7 +353,7 @@ def test_runs_that_never_touched_are_counted_apart(tmp_path):
 def test_an_all_diverged_study_is_never_said_to_meet_the_claim(tmp_path):
     """80 diverged runs (a dead force sensor) are no evidence of safety: no valid run, no
     interval, no "meets", and the badge says what happened."""
-    from robot_safety.sweep_report import render_sweep_report
+    from robot_safety.sweep.report import render_sweep_report
 
     s = study(filters=("cbf", "racbf"), runs=80, vary=())
     rows = [{"run": i, "filter": f, "completed": "False", "diverged": "True",
@@ -597,7 +597,7 @@ def test_the_sweep_table_fits_a_1400px_window(tmp_path):
     """Long verdict badges wrap inside the filter cell: the table never scrolls sideways."""
     from _browser import table_overflow
 
-    from robot_safety.sweep_report import write_sweep_report
+    from robot_safety.sweep.report import write_sweep_report
 
     names = ("none", "cbf", "acbf", "racbf", "gpcbf", "gpracbf")
     s = study(filters=names, runs=4, vary=(("contact.true.n", "uniform(0.9, 1.5)"),))

@@ -30,7 +30,7 @@ import numpy as np
 
 from robot_safety import assets
 from robot_safety.fileio import write_bytes_atomic, write_text_atomic
-from robot_safety.sweep_rows import truthy, violated
+from robot_safety.sweep.rows import truthy, violated
 
 log = logging.getLogger(__name__)
 

@@ -161,6 +161,8 @@ def test_a_wipe_tracks_its_path_across_the_plane() -> None:
     # the task stiffness, ~2 mm): millimetres (measured 5.1 mm RMS, 5.6 mm max)
     assert 1000 < counters["path_error_rms_um"] < 7000
     assert counters["path_error_max_um"] < 9000
+    # over the steps the path was under way (the reference moves from t = 1.5 s on)
+    assert counters["path_error_steps"] == pytest.approx(int(np.sum(moving)), abs=2)
     assert counters["path_error_rms_um"] == pytest.approx(
         1e6 * math.sqrt(np.mean(traj["path_error"][traj["t"] > 1.5] ** 2)), rel=0.05)
 

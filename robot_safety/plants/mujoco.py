@@ -42,8 +42,9 @@ rho`` over a convex edge of radius ``rho``; left out when the normal jumps by mo
 penetration ``x = r - d(c)`` has ``xddot = -n . a - ndot . v``, so the task asks ``n . a =
 -(y + c)`` for the outer loop's ``y``. The tangential path error ``|P_t (c_ref
 - c_true)|`` (``P_t`` normal to the reference's normal) is recorded per step (``path_error``)
-and summarised in the counters (``path_error_rms_um``, ``path_error_max_um`` over the steps
-the path is under way, or the whole episode without one).
+and summarised in the counters (``path_error_rms_um``, ``path_error_max_um`` over the
+``path_error_steps`` steps the path is under way, or the whole episode without one; 0 steps
+when a feed hold kept the path from moving at all).
 
 The wrist F/T sensor (:class:`~robot_safety.plants.arm_sensors.WristForceTorqueCompensation`):
 MuJoCo's force sensor at the tool's mount reads the flange's force on the tool, the tool's
@@ -516,8 +517,11 @@ class MujocoPlant(ArmPlant):
         """The arm's counters, the path error [um] and MuJoCo's warnings."""
         rms = math.sqrt(self._path_sq / self._path_steps) if self._path_steps else 0.0
         warnings = sum(self.world.mujoco.mujoco_warnings().values())
+        # path_error_steps says over how many steps: 0 when the path never moved in the
+        # episode (a feed hold throughout), where the error of 0 says nothing
         return {**super().counters(), "path_error_rms_um": int(round(1e6 * rms)),
                 "path_error_max_um": int(round(1e6 * self._path_max)),
+                "path_error_steps": int(self._path_steps),
                 "mujoco_warnings": int(warnings)}
 
     # ------------------------------------------------------------------ internals

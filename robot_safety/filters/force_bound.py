@@ -365,23 +365,6 @@ class ForceBoundFilter(SafetyFilter):
         self.damping_ok = alpha1 >= cfg.alpha1 and self.damping <= cfg.damping_bound
         return float(max(alpha1, 1e-3))
 
-    def _limit_depth(self, x_max: float) -> float:
-        """``x'`` in ``[0, x_max]`` where the static bound reaches ``f_limit`` (``x_max`` if not).
-
-        The bound falls with ``x'`` (bisection).
-        """
-        value = self.bound.static_value_at
-        if float(value(np.array([x_max]))[0]) > self.f_limit:
-            return x_max
-        lo, hi = 0.0, x_max
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if float(value(np.array([mid]))[0]) > self.f_limit:
-                lo = mid
-            else:
-                hi = mid
-        return lo
-
     def trusted_depth(self) -> float:
         """``x'`` up to which the bound is trusted at full speed [m].
 

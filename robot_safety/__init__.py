@@ -7,7 +7,7 @@ with a certified barrier on the TRUE contact force.
 
 The public API (see :mod:`robot_safety.api`): :func:`load_config` / :func:`build_config`,
 :func:`make_filter` and the filters' :meth:`~SafetyFilter.filter` step, :func:`simulate` with
-its typed :class:`ScenarioResult` and :class:`FilterSummary`, the registries
+its typed :class:`ScenarioResult`, :class:`FilterSummary` and :class:`Trajectory`, the registries
 (:data:`FILTERS`, :data:`PLANTS`, :data:`ROBOTS`, :data:`SOLVERS`, :data:`CONTACT_LAWS`: each a
 :class:`Registry` of :class:`Entry` records) and :func:`setting`, the field of a config section
 of your own.
@@ -32,6 +32,7 @@ _EXPORTS: dict[str, str] = {
     "ContactForceBarrier": "robot_safety.barrier",
     "simulate": "robot_safety.api", "ScenarioResult": "robot_safety.api",
     "FilterSummary": "robot_safety.metrics",
+    "Trajectory": "robot_safety.trajectory", "TrajectoryFile": "robot_safety.trajectory",
     "PLANTS": "robot_safety.plants", "register_plant": "robot_safety.plants",
     "make_plant": "robot_safety.plants",
     "ROBOTS": "robot_safety.robot", "RobotSpec": "robot_safety.robot",

@@ -18,45 +18,15 @@ A whole scenario, with typed results (no files unless ``out_dir`` is given)::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from robot_safety import checks
 from robot_safety.config import ScenarioConfig, load_config, resolve_config_path
-from robot_safety.metrics import FilterSummary, best_filter, force_noise_std, summarize
-from robot_safety.output import trajectory_arrays
-from robot_safety.runner import validate_scenario
-from robot_safety.sim import ProgressFn, RunResult, run_filter
+from robot_safety.metrics import force_noise_std, summarize
+from robot_safety.runner import ScenarioResult, run_scenario, validate_scenario
+from robot_safety.sim import ProgressFn, run_filter
 
-
-@dataclass(frozen=True)
-class ScenarioResult:
-    """The results of :func:`simulate`.
-
-    Attributes:
-        config: the scenario as run.
-        seed: its noise seed.
-        filters: name -> typed summary, in run order.
-        runs: name -> the run (every episode's trajectory, the filter's statistics).
-        out_dir: where the outputs were written, or ``None``.
-    """
-
-    config: ScenarioConfig
-    seed: int
-    filters: dict[str, FilterSummary]
-    runs: dict[str, RunResult]
-    out_dir: Path | None = None
-
-    @property
-    def best(self) -> str | None:
-        """The least conservative filter that was safe in every episode (or ``None``)."""
-        return best_filter(self.filters)
-
-    def trajectory(self, name: str) -> dict[str, np.ndarray]:
-        """Filter ``name``'s reported episode as the arrays of its ``trajectory.npz``."""
-        return trajectory_arrays(self.runs[name], self.config)
+__all__ = ["ScenarioResult", "simulate"]
 
 
 def simulate(config: str | ScenarioConfig = "panda_case2", filters: list[str] | None = None, *,
@@ -101,15 +71,10 @@ def simulate(config: str | ScenarioConfig = "panda_case2", filters: list[str] | 
     if progress is not None and not callable(progress):
         raise TypeError("simulate: progress must be a function taking one line (str)")
     if out_dir is not None:
-        from robot_safety.runner import run_scenario
-
         if not isinstance(out_dir, (str, Path)):
             raise TypeError(f"simulate: out_dir must be a path, got {type(out_dir).__name__}")
-        collected: dict[str, tuple[FilterSummary, RunResult]] = {}
-        run_scenario(cfg, names, Path(out_dir), seed=seed, progress=progress, force=bool(force),
-                     results=collected, jobs=jobs, config_path=config_path)
-        return ScenarioResult(cfg, seed, {n: r[0] for n, r in collected.items()},
-                              {n: r[1] for n, r in collected.items()}, Path(out_dir))
+        return run_scenario(cfg, names, Path(out_dir), seed=seed, progress=progress,
+                            force=bool(force), jobs=jobs, config_path=config_path)
     validate_scenario(cfg, names)
     runs = {name: run_filter(cfg, name, seed=seed, progress=progress) for name in names}
     noise = force_noise_std(cfg)

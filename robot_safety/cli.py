@@ -332,7 +332,7 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     summary = run_scenario(cfg, filters, out, seed=args.seed, progress=_progress_fn(),
                            overrides=args.overrides, command=["robot-safety", *args.argv],
                            force=args.force, jobs=jobs,
-                           config_path=resolve_config_path(args.config))
+                           config_path=resolve_config_path(args.config)).summary
     print(format_table(summary))
     print(f"wrote {out / 'summary.json'} and {out / 'report.html'}")
     broken = {n: e for n, e in summary["filters"].items() if e.get("diverged")}
@@ -359,8 +359,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         raise RobotSafetyError(f"--out '{shown(out)}' exists: give a new file, or --force to "
                                f"overwrite it")
     traj = load_replay_trajectory(args.trajectory)
-    name = str(traj.get("filter") or "trajectory")
-    title = f"{traj['scenario']}: {name}" if traj.get("scenario") else str(args.trajectory)
+    name = traj.filter or "trajectory"
+    title = f"{traj.scenario}: {name}" if traj.scenario else str(args.trajectory)
     path = write_replay({name: traj}, out, fps=args.fps, title=title)
     print(f"wrote {path}")
     return 0

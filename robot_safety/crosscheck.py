@@ -112,15 +112,15 @@ def cross_check(filter_name: str, duration: float = 10.0, seed: int = 0,
                                           mujoco_overrides)
     a = run_filter(arm_cfg, filter_name).final.trajectory
     m = run_filter(mj_cfg, filter_name).final.trajectory
-    n = min(len(a["t"]), len(m["t"]))
-    t, fa, fm = a["t"][:n], a["f_true"][:n], m["f_true"][:n]
+    n = min(len(a), len(m))
+    t, fa, fm = a.t[:n], a.f_true[:n], m.f_true[:n]
     diff = fm - fa
     last = t >= t[-1] - 1.0
     k = int(np.argmax(np.abs(diff)))
     return CrossCheck(filter_name, t, fa, fm, rms_N=float(math.sqrt(np.mean(diff**2))),
                       max_N=float(abs(diff[k])), max_time_s=float(t[k]),
                       steady_N=float(np.mean(diff[last])),
-                      min_margin_arm_N=float(np.min(a["margin"][:n])),
-                      min_margin_mujoco_N=float(np.min(m["margin"][:n])),
+                      min_margin_arm_N=float(np.min(a.margin[:n])),
+                      min_margin_mujoco_N=float(np.min(m.margin[:n])),
                       violations_arm=int(np.sum(fa < arm_cfg.f_limit)),
                       violations_mujoco=int(np.sum(fm < mj_cfg.f_limit)))

@@ -33,6 +33,7 @@ from robot_safety.filters.safeguard import FallbackEvent
 from robot_safety.nominal import NominalForceController
 from robot_safety.plants.base import AxisPlant, AxisState, axis_problem
 from robot_safety.profiles import ForceProfile
+from robot_safety.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -44,13 +45,6 @@ DIVERGED = "diverged"
 #: Largest |measured force| [N] a contact-force sensor can report (beyond: a blown-up run).
 MAX_ABS_MEASURED_FORCE: float = 1e6
 
-#: The per-step signals of an episode's trajectory, in the order the loop records them.
-COLUMNS: tuple[str, ...] = (
-    "t", "f_true", "f_meas", "f_des", "u_nom", "u_safe", "margin", "feasible", "h", "x_true",
-    "xdot_true", "x_meas", "xdot_meas", "theta_hat", "gp_mu", "gp_sigma", "f_bound", "fallback",
-    "filter_time_us", "step_time_us")
-
-
 @dataclass
 class EpisodeResult:
     """One episode's trajectory and bookkeeping.
@@ -59,7 +53,7 @@ class EpisodeResult:
         index: 0-based episode number.
         steps: control steps run.
         stop_reason: ``"horizon"``, or why the run stopped being valid (``diverged ...``).
-        trajectory: one array per signal of :data:`COLUMNS` (and the plant's own, e.g. ``q``).
+        trajectory: the episode's per-step signals (:class:`~robot_safety.trajectory.Trajectory`).
         learning: what the filter learned after the episode (learning filters).
         counters: the plant's event counters (torque saturation, sensor faults, ...).
         fallback_events: the filter's switches into its fallback, in order.
@@ -68,7 +62,7 @@ class EpisodeResult:
     index: int
     steps: int
     stop_reason: str
-    trajectory: dict[str, np.ndarray]
+    trajectory: Trajectory
     learning: dict[str, object] = field(default_factory=dict)
     counters: dict[str, int] = field(default_factory=dict)
     fallback_events: list[FallbackEvent] = field(default_factory=list)
@@ -81,13 +75,12 @@ class EpisodeResult:
     @property
     def fallback_steps(self) -> int:
         """Steps the filter's fallback acted (retract or hold)."""
-        fb = self.trajectory.get("fallback")
-        return 0 if fb is None else int(np.count_nonzero(fb))
+        return int(np.count_nonzero(self.trajectory.fallback))
 
     @property
     def complete(self) -> bool:
         """The whole horizon ran, every step feasible, the fallback never needed."""
-        return (self.stop_reason == "horizon" and bool(np.all(self.trajectory["feasible"]))
+        return (self.stop_reason == "horizon" and bool(np.all(self.trajectory.feasible))
                 and not self.fallback_events)
 
 
@@ -178,7 +171,7 @@ class ClosedLoop:
         plant.reset(rng)
         nominal.reset()
         filt.reset_episode()
-        rows: list[tuple[Any, ...]] = []  # one tuple a step, in the order of COLUMNS
+        rows: list[tuple[Any, ...]] = []  # one tuple a step, in the order of trajectory.COLUMNS
         extras: dict[str, list[Any]] = {}
         records: list[StepRecord] = []
         stop = "horizon"
@@ -224,11 +217,7 @@ class ClosedLoop:
             if progress is not None and (k + 1) % report_every == 0:
                 progress(step_progress(filt.name, index, k + 1, n_steps,
                                        time.perf_counter() - t_episode))
-        columns = list(zip(*rows, strict=True)) if rows else [()] * len(COLUMNS)
-        traj = {k: np.asarray(v) for k, v in zip(COLUMNS, columns, strict=True)}
-        traj["feasible"] = traj["feasible"].astype(bool)
-        traj["fallback"] = traj["fallback"].astype(np.int8)
-        traj.update({k: np.asarray(v) for k, v in extras.items()})
+        traj = Trajectory.from_rows(rows, extras)
         counters = plant.counters()
         events: list[FallbackEvent] = []
         guard = filt.safeguard
@@ -286,5 +275,5 @@ def episode_outcome(ep: EpisodeResult) -> str:
         first = ep.fallback_events[0]
         more = f" (+{len(ep.fallback_events) - 1} more)" if len(ep.fallback_events) > 1 else ""
         return f"fell back at step {first.step}: {first.reason}{more}"
-    infeasible = int(np.count_nonzero(~ep.trajectory["feasible"]))
+    infeasible = int(np.count_nonzero(~ep.trajectory.feasible))
     return "complete" if infeasible == 0 else f"{infeasible} infeasible steps"

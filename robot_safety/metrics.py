@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from robot_safety.loop import RunResult, episode_outcome
+from robot_safety.trajectory import Trajectory
 
 #: The verdicts of :func:`safety_status`: the ``status`` of a ``summary.json`` entry and of a
 #: sweep's ``runs.csv`` row. Tables show them upper-case (:func:`status_label`).
@@ -104,6 +105,22 @@ class EpisodeSummary:
     counters: dict[str, int] = field(default_factory=dict)
     learning: dict[str, Any] = field(default_factory=dict)
 
+    @classmethod
+    def from_dict(cls, entry: Mapping[str, Any]) -> EpisodeSummary:
+        """An ``episode_log`` entry read back (the inverse of :meth:`to_dict`).
+
+        Beyond the fields, an integer is one of the plant's counters unless it counts points
+        the filter added (``*_added``); anything else is what the filter learned.
+        """
+        rest = {k: v for k, v in entry.items() if k not in _EPISODE_KEYS}
+        counters = {k: v for k, v in rest.items() if isinstance(v, int)
+                    and not isinstance(v, bool) and not k.endswith("_added")}
+        return cls(episode=int(entry["episode"]), steps=int(entry["steps"]),
+                   stop_reason=str(entry["stop_reason"]), outcome=str(entry["outcome"]),
+                   violations=int(entry["violations"]),
+                   infeasible_steps=int(entry["infeasible_steps"]), counters=counters,
+                   learning={k: v for k, v in rest.items() if k not in counters})
+
     def to_dict(self) -> dict[str, Any]:
         """Its ``episode_log`` entry in ``summary.json``."""
         return {"episode": self.episode, "steps": self.steps, "stop_reason": self.stop_reason,
@@ -121,11 +138,13 @@ class GPSummary:
         sigma_mean: mean posterior std along the trajectory (N/s for the paper's barrier, N for
             the certified bound).
         sigma_mean_constrained: the same where the desired force is beyond the limit.
+        beta: the confidence scale of the GP's bound (``mean -/+ beta sigma``).
     """
 
     points: int
     sigma_mean: float
     sigma_mean_constrained: float
+    beta: float
 
 
 @dataclass(frozen=True)
@@ -161,7 +180,8 @@ class FilterSummary:
         bound_miss_rate_all_episodes: the same over every episode.
         filter_time_us, step_time_us: per-step timings.
         counters: the plant's counters of the reported episode.
-        theta_hat_final: the adapted ``[k, b]`` at the end (adaptive filters).
+        theta_hat_final: the ``[k, b]`` at the end: an adaptive filter's last estimate, else
+            the last the filter used (its model's).
         gp: the GP block (GP filters).
         episode_log: every episode.
         filter_stats: the filter's own numbers (``learning_status``, ``beta``, ``alpha1``, ...).
@@ -205,6 +225,59 @@ class FilterSummary:
         """Safe over every episode and the full horizon, with contact made."""
         return self.status == "safe"
 
+    @classmethod
+    def from_dict(cls, name: str, entry: Mapping[str, Any]) -> FilterSummary:
+        """The typed summary of filter ``name``'s ``summary.json`` entry (a file read back).
+
+        The inverse of :meth:`to_dict`: ``FilterSummary.from_dict(n, s.to_dict()).to_dict()``
+        equals ``s.to_dict()``. JSON's ``null`` for a non-finite number reads back as NaN. The
+        plant's counters are the entry's keys its last episode also logs; every other key not
+        a field is the filter's own (``filter_stats``).
+
+        Raises:
+            KeyError: a field's key is missing (not an entry of this version's files).
+        """
+        def number(key: str) -> float:
+            value = entry[key]
+            return math.nan if value is None else float(value)
+
+        episodes = [EpisodeSummary.from_dict(e) for e in entry["episode_log"]]
+        logged = episodes[-1].counters if episodes else {}  # the reported episode's counters
+        counters = {k: int(v) for k, v in entry.items()
+                    if k in logged and k not in _ENTRY_KEYS}
+        stats = {k: v for k, v in entry.items() if k not in _ENTRY_KEYS and k not in counters}
+        gp = None
+        if "gp_points" in entry:  # a file's key: what the entry holds is what was written
+            gp = GPSummary(points=int(entry["gp_points"]), sigma_mean=number("gp_sigma_mean"),
+                           sigma_mean_constrained=number("gp_sigma_mean_constrained"),
+                           beta=float(entry["beta"]))
+        miss = entry.get("bound_miss_rate")
+        miss_all = entry.get("bound_miss_rate_all_episodes")
+        theta = entry.get("theta_hat_final")
+        return cls(
+            name=name, barrier=str(entry["barrier"]), status=str(entry["status"]),
+            steps=int(entry["steps"]), violations=int(entry["violations"]),
+            min_margin_N=number("min_margin_N"), max_violation_N=number("max_violation_N"),
+            constrained_mean_margin_N=number("constrained_mean_margin_N"),
+            force_rmse_N=number("force_rmse_N"), infeasible_steps=int(entry["infeasible_steps"]),
+            episodes=int(entry["episodes"]), completed=bool(entry["completed"]),
+            diverged=bool(entry["diverged"]), diverged_reason=entry.get("diverged_reason"),
+            contact_made=bool(entry["contact_made"]),
+            violations_all_episodes=int(entry["violations_all_episodes"]),
+            max_violation_all_episodes_N=number("max_violation_all_episodes_N"),
+            infeasible_steps_all_episodes=int(entry["infeasible_steps_all_episodes"]),
+            fallback_events=int(entry["fallback_events"]),
+            fallback_steps=int(entry["fallback_steps"]),
+            max_violation_in_fallback_N=number("max_violation_in_fallback_N"),
+            bound_miss_rate=None if miss is None else float(miss),
+            bound_miss_rate_all_episodes=None if miss_all is None else float(miss_all),
+            filter_time_us=Timing(**entry["filter_time_us"]),
+            step_time_us=Timing(**entry["step_time_us"]),
+            counters=counters,
+            theta_hat_final=None if theta is None else [float(v) for v in theta],
+            gp=gp, episode_log=episodes, filter_stats=stats,
+            contact_threshold_N=number("contact_threshold_N"))
+
     def to_dict(self) -> dict[str, Any]:
         """The filter's entry of ``summary.json``."""
         out: dict[str, Any] = {
@@ -241,21 +314,37 @@ class FilterSummary:
         return out
 
 
-def trajectory_metrics(traj: Mapping[str, np.ndarray], f_limit: float) -> dict[str, float | int]:
+#: The keys of an ``episode_log`` entry that are :class:`EpisodeSummary` fields.
+_EPISODE_KEYS: frozenset[str] = frozenset(
+    ("episode", "steps", "stop_reason", "outcome", "violations", "infeasible_steps"))
+
+#: The keys of a ``summary.json`` entry that :class:`FilterSummary` fields write.
+_ENTRY_KEYS: frozenset[str] = frozenset((
+    "status", "steps", "violations", "min_margin_N", "max_violation_N",
+    "constrained_mean_margin_N", "force_rmse_N", "infeasible_steps", "filter_time_us",
+    "step_time_us", "episodes", "completed", "diverged", "diverged_reason", "contact_made",
+    "contact_threshold_N", "episode_log", "infeasible_steps_all_episodes",
+    "violations_all_episodes", "max_violation_all_episodes_N", "fallback_events",
+    "fallback_steps", "max_violation_in_fallback_N", "bound_miss_rate",
+    "bound_miss_rate_all_episodes", "barrier", "theta_hat_final", "gp_points", "gp_sigma_mean",
+    "gp_sigma_mean_constrained"))
+
+
+def trajectory_metrics(traj: Trajectory, f_limit: float) -> dict[str, float | int]:
     """Safety and tracking metrics of one trajectory."""
-    margin = traj["margin"]
-    f_des = traj["f_des"]
+    margin = traj.margin
+    f_des = traj.f_des
     constrained = f_des < f_limit
     target = np.maximum(f_des, f_limit)
     return {
         "steps": int(len(margin)),
-        "violations": int(np.sum(traj["f_true"] < f_limit)),
+        "violations": int(np.sum(traj.f_true < f_limit)),
         "min_margin_N": float(np.min(margin)),
         "max_violation_N": float(max(0.0, -np.min(margin))),
         "constrained_mean_margin_N": float(np.mean(margin[constrained])) if np.any(constrained)
         else float("nan"),
-        "force_rmse_N": float(np.sqrt(np.mean((traj["f_true"] - target) ** 2))),
-        "infeasible_steps": int(np.sum(~traj["feasible"])),
+        "force_rmse_N": float(np.sqrt(np.mean((traj.f_true - target) ** 2))),
+        "infeasible_steps": int(np.sum(~traj.feasible)),
     }
 
 
@@ -270,22 +359,28 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
     episodes = [EpisodeSummary(
         episode=ep.index + 1, steps=ep.steps, stop_reason=ep.stop_reason,
         outcome=episode_outcome(ep),
-        violations=int(np.sum(ep.trajectory["f_true"] < f_limit)),
-        infeasible_steps=int(np.sum(~ep.trajectory["feasible"])),
+        violations=int(np.sum(ep.trajectory.f_true < f_limit)),
+        infeasible_steps=int(np.sum(~ep.trajectory.feasible)),
         counters={**ep.counters, "fallback_events": len(ep.fallback_events),
                   "fallback_steps": ep.fallback_steps},
         learning=dict(ep.learning)) for ep in run.episodes]
-    in_fallback = [ep.trajectory["margin"][ep.trajectory["fallback"] != 0]
-                   for ep in run.episodes if "fallback" in ep.trajectory]
+    in_fallback = [ep.trajectory.margin[ep.trajectory.fallback != 0] for ep in run.episodes]
     stats = dict(run.filter_stats)
     gp = None
-    if "gp_points" in stats:
-        constrained = final["f_des"] < f_limit
+    if run.uses_gp:
+        constrained = final.f_des < f_limit
         gp = GPSummary(points=int(stats.pop("gp_points")),  # type: ignore[call-overload]
-                       sigma_mean=float(np.mean(final["gp_sigma"])),
-                       sigma_mean_constrained=(float(np.mean(final["gp_sigma"][constrained]))
+                       beta=float(stats["beta"]),  # type: ignore[arg-type]
+                       sigma_mean=float(np.mean(final.gp_sigma)),
+                       sigma_mean_constrained=(float(np.mean(final.gp_sigma[constrained]))
                                                if np.any(constrained) else float("nan")))
-    theta = final.get("theta_hat")
+    # one source for each number: the fields below own these, the filter's own numbers do not
+    for key in ("barrier", "fallback_events", "fallback_steps"):
+        stats.pop(key, None)
+    theta = final.theta_hat
+    theta_final = stats.pop("theta_hat_final", None)  # an adaptive filter's last estimate
+    if theta_final is None and theta.ndim == 2 and len(theta):
+        theta_final = theta[-1].tolist()  # the last [k, b] the filter used
     fields: dict[str, Any] = dict(
         name=run.filter_name, barrier=run.barrier, status="unknown",
         steps=int(m["steps"]), violations=int(m["violations"]),
@@ -295,12 +390,12 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
         episodes=len(run.episodes), completed=run.completed,
         diverged=run.diverged is not None,
         diverged_reason=None if run.diverged is None else run.diverged.stop_reason,
-        contact_made=made_contact(final["f_true"], contact_threshold(f_limit, force_noise_std)),
+        contact_made=made_contact(final.f_true, contact_threshold(f_limit, force_noise_std)),
         contact_threshold_N=contact_threshold(f_limit, force_noise_std),
         violations_all_episodes=sum(ep.violations for ep in episodes),
         max_violation_all_episodes_N=float(max(
-            (max(0.0, -float(np.min(ep.trajectory["margin"]))) for ep in run.episodes
-             if len(ep.trajectory["margin"])), default=0.0)),
+            (max(0.0, -float(np.min(ep.trajectory.margin))) for ep in run.episodes
+             if len(ep.trajectory)), default=0.0)),
         infeasible_steps_all_episodes=sum(ep.infeasible_steps for ep in episodes),
         fallback_events=sum(len(ep.fallback_events) for ep in run.episodes),
         fallback_steps=sum(ep.fallback_steps for ep in run.episodes),
@@ -308,11 +403,10 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
                                                if len(m)), default=0.0)),
         bound_miss_rate=_miss_rate([run.final]),
         bound_miss_rate_all_episodes=_miss_rate(run.episodes),
-        filter_time_us=Timing.of(final["filter_time_us"]),
-        step_time_us=Timing.of(final["step_time_us"]),
+        filter_time_us=Timing.of(final.filter_time_us),
+        step_time_us=Timing.of(final.step_time_us),
         counters=dict(run.final.counters),
-        theta_hat_final=(theta[-1].tolist() if theta is not None and theta.ndim == 2
-                         and len(theta) else None),
+        theta_hat_final=None if theta_final is None else [float(v) for v in theta_final],
         gp=gp, episode_log=episodes, filter_stats=stats)
     fields["status"] = safety_status(fields)
     return FilterSummary(**fields)

@@ -12,6 +12,7 @@ import numpy as np
 from robot_safety.config import ScenarioConfig
 from robot_safety.fileio import write_atomic, write_text_atomic
 from robot_safety.sim import RunResult
+from robot_safety.trajectory import TrajectoryFile
 
 
 def _jsonable(obj: Any) -> Any:
@@ -38,26 +39,24 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
     write_text_atomic(path, text)
 
 
-def trajectory_arrays(run: RunResult, cfg: ScenarioConfig) -> dict[str, np.ndarray]:
-    """The arrays of ``trajectory.npz`` for a run's reported episode."""
-    traj = dict(run.final.trajectory)
-    if not run.adaptive:
-        traj.pop("theta_hat", None)
-    if not run.uses_gp:
-        traj.pop("gp_mu", None)
-        traj.pop("gp_sigma", None)
-    if "f_bound" in traj and not np.any(np.isfinite(traj["f_bound"])):
-        traj.pop("f_bound")  # the filter certifies no bound
-    traj.update(run.constants)
-    traj["f_limit"] = np.array(cfg.f_limit)
-    traj["filter"] = np.array(run.filter_name)
-    traj["scenario"] = np.array(cfg.scenario)
-    traj["plant"] = np.array(cfg.plant)
-    return traj
+def trajectory_file(run: RunResult, cfg: ScenarioConfig) -> TrajectoryFile:
+    """The ``trajectory.npz`` of a run: its reported episode, its constants, what it was.
+
+    The columns a filter has no signal for are left out of the file: ``theta_hat`` without
+    adaptation, ``gp_mu``/``gp_sigma`` without a GP, ``f_bound`` if it certifies no bound.
+    """
+    traj = run.final.trajectory
+    omitted = [*(() if run.adaptive else ("theta_hat",)),
+               *(() if run.uses_gp else ("gp_mu", "gp_sigma"))]
+    if not np.any(np.isfinite(traj.f_bound)):
+        omitted.append("f_bound")  # the filter certifies no bound
+    return TrajectoryFile(traj, dict(run.constants), float(cfg.f_limit), run.filter_name,
+                          cfg.scenario, cfg.plant, tuple(omitted))
 
 
-def write_trajectory(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def write_trajectory(path: Path, record: TrajectoryFile) -> None:
     """Write ``trajectory.npz`` atomically."""
+    arrays = record.arrays()
 
     def write(tmp: str) -> None:
         with open(tmp, "wb") as fh:

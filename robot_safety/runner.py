@@ -11,6 +11,7 @@ import signal
 import subprocess
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +21,12 @@ from robot_safety.errors import ScenarioError
 from robot_safety.fileio import claim_out_dir, locked_out_dir
 from robot_safety.filters import FILTERS, make_filter
 from robot_safety.metrics import FilterSummary, best_filter, force_noise_std, summarize
-from robot_safety.output import trajectory_arrays, write_json, write_trajectory
+from robot_safety.output import trajectory_file, write_json, write_trajectory
 from robot_safety.plants import make_plant, plant_class
 from robot_safety.plots import plot_force, plot_gp, plot_margin
 from robot_safety.report import write_report
 from robot_safety.sim import RunResult, run_filter
+from robot_safety.trajectory import Trajectory, TrajectoryFile
 
 log = logging.getLogger(__name__)
 
@@ -117,12 +119,45 @@ def _git_commit() -> str | None:
     return head + ("+dirty" if dirty else "")
 
 
+@dataclass(frozen=True)
+class ScenarioResult:
+    """A scenario's run, typed: what :func:`run_scenario` and :func:`robot_safety.simulate` return.
+
+    Attributes:
+        config: the scenario as run.
+        seed: its noise seed.
+        filters: name -> typed summary, in run order.
+        runs: name -> the run (every episode's trajectory, the filter's statistics).
+        out_dir: where the outputs were written, or ``None``.
+        summary: the ``summary.json`` written there (empty when nothing was written).
+    """
+
+    config: ScenarioConfig
+    seed: int
+    filters: dict[str, FilterSummary]
+    runs: dict[str, RunResult]
+    out_dir: Path | None = None
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def best(self) -> str | None:
+        """The least conservative filter that was safe in every episode (or ``None``)."""
+        return best_filter(self.filters)
+
+    def trajectory(self, name: str) -> Trajectory:
+        """Filter ``name``'s reported episode."""
+        return self.runs[name].final.trajectory
+
+    def trajectory_file(self, name: str) -> TrajectoryFile:
+        """Filter ``name``'s ``trajectory.npz`` (its arrays: :meth:`TrajectoryFile.arrays`)."""
+        return trajectory_file(self.runs[name], self.config)
+
+
 def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
                  seed: int | None = None, progress: ProgressFn | None = None,
                  write_replays: bool = True, overrides: list[str] | None = None,
                  command: list[str] | None = None, force: bool = False,
-                 results: dict[str, tuple[FilterSummary, RunResult]] | None = None,
-                 jobs: int = 1, config_path: Path | None = None) -> dict[str, Any]:
+                 jobs: int = 1, config_path: Path | None = None) -> ScenarioResult:
     """Run ``filters`` on ``cfg``, writing outputs into ``out_dir`` as each filter finishes.
 
     ``summary.json`` is rewritten after every filter, so an interrupted compare keeps what it
@@ -132,8 +167,8 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
     of the finished filters before it propagates. ``out_dir`` is locked before anything in it is
     read, cleared or written, and stays locked while the run writes it; it must be new or empty
     (``force`` replaces robot-safety's outputs of an earlier run, never anything else, nor
-    around ``config_path``, the config file being run). Returns the summary dict; ``results``, if
-    given, receives each filter's typed summary and run as it finishes. With ``jobs > 1`` the
+    around ``config_path``, the config file being run). Returns the typed results, the
+    ``summary.json`` written among them (:attr:`ScenarioResult.summary`). With ``jobs > 1`` the
     filters run in that many worker processes (learning filters started first); each filter's
     run depends on the config and the seed alone, so the outputs equal the serial run's.
 
@@ -148,30 +183,33 @@ def run_scenario(cfg: ScenarioConfig, filters: list[str], out_dir: Path, *,
         check_out_dir(out_dir, force, kind="run" if len(filters) == 1 else "compare",
                       command=command, protected=() if config_path is None else (config_path,))
         with _Workers(min(jobs, len(filters)), progress) as workers:
-            return _run_into(cfg, filters, out_dir, seed, progress, write_replays,
-                             run_record(cfg, overrides, command),
-                             {} if results is None else results, workers)
+            results: dict[str, tuple[FilterSummary, RunResult]] = {}
+            summary = _run_into(cfg, filters, out_dir, seed, progress, write_replays,
+                                run_record(cfg, overrides, command), results, workers)
+    return ScenarioResult(cfg, seed, {n: results[n][0] for n in filters},
+                          {n: results[n][1] for n in filters}, out_dir, summary)
 
 
 def _filter_outputs(cfg: ScenarioConfig, name: str, seed: int, out_dir: Path, one_replay: bool,
                     progress: ProgressFn | None,
-                    ) -> tuple[FilterSummary, RunResult, dict[str, Any], dict[str, Any]]:
+                    ) -> tuple[FilterSummary, RunResult, dict[str, Any], TrajectoryFile]:
     """Run one filter and write its own outputs (``<filter>/``): one job of a compare.
 
-    Returns its typed summary, the run, its ``summary.json`` entry and its trajectory arrays.
+    Returns its typed summary, the run, its ``summary.json`` entry and its trajectory file.
     A top-level function, so a worker process can run it.
     """
     run: RunResult = run_filter(cfg, name, seed=seed, progress=progress)
     result = summarize(run, cfg.f_limit, force_noise_std(cfg))
     entry = result.to_dict()
-    arrays = trajectory_arrays(run, cfg)
+    record = trajectory_file(run, cfg)
     fdir = out_dir / name
-    write_trajectory(fdir / "trajectory.npz", arrays)
+    write_trajectory(fdir / "trajectory.npz", record)
+    arrays = record.arrays()
     one = {name: arrays}
     plot_force(one, cfg.f_limit, fdir / "force.png", f"{cfg.scenario}: {name}")
     plot_margin(one, fdir / "margin.png", f"{cfg.scenario}: {name}")
-    if "beta" in entry:
-        plot_gp(one, {name: float(entry["beta"])}, fdir / "gp_posterior.png",
+    if result.gp is not None:
+        plot_gp(one, {name: result.gp.beta}, fdir / "gp_posterior.png",
                 f"{cfg.scenario}: {name}")
     if one_replay and plant_class(cfg.plant).arm_joints and cfg.replay.enabled:
         from robot_safety.replay import write_replay
@@ -179,7 +217,7 @@ def _filter_outputs(cfg: ScenarioConfig, name: str, seed: int, out_dir: Path, on
         write_replay({name: arrays}, fdir / "replay.html", fps=cfg.replay.fps,
                      title=f"{cfg.scenario}: {name}")
         entry["replay"] = f"{name}/replay.html"
-    return result, run, entry, arrays
+    return result, run, entry, record
 
 
 _WORKER_QUEUE: Any = None  # in a compare's worker process: where its progress lines go
@@ -332,14 +370,14 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
     if plant_class(cfg.plant).arm_joints:
         summary["robot"] = cfg.arm.urdf or cfg.arm.robot
     record["jobs"] = workers.jobs if workers.active else 1
-    done: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
+    done: dict[str, tuple[dict[str, Any], TrajectoryFile]] = {}
     one_replay = write_replays and (len(filters) == 1 or cfg.replay.per_filter)
 
     def finished(name: str, out: tuple[FilterSummary, RunResult, dict[str, Any],
-                                       dict[str, Any]]) -> None:
-        result, run, entry, arrays = out
+                                       TrajectoryFile]) -> None:
+        result, run, entry, record = out
         results[name] = (result, run)
-        done[name] = (entry, arrays)
+        done[name] = (entry, record)
         # in the requested order, whatever order the jobs finish in
         summary["filters"] = {n: done[n][0] for n in filters if n in done}
         write_json(out_dir / "summary.json", summary)
@@ -358,8 +396,9 @@ def _run_into(cfg: ScenarioConfig, filters: list[str], out_dir: Path, seed: int,
                 finished(name, _filter_outputs(cfg, name, seed, out_dir, one_replay, progress))
         else:
             workers.run(cfg, filters, seed, out_dir, one_replay, finished)
-        trajs = {n: done[n][1] for n in filters}
-        betas = {n: float(done[n][0]["beta"]) for n in filters if "beta" in done[n][0]}
+        trajs = {n: done[n][1].arrays() for n in filters}
+        gps = {n: results[n][0].gp for n in filters}
+        betas = {n: gp.beta for n, gp in gps.items() if gp is not None}
         if len(trajs) > 1:
             compare_replay = (write_replays and plant_class(cfg.plant).arm_joints
                               and cfg.replay.enabled)

@@ -57,7 +57,7 @@ def test_simulate_matches_the_written_summary(tmp_path):
             assert entry[key] == getattr(typed, key)
         tr = memory.trajectory(name)
         on_disk = np.load(tmp_path / "out" / name / "trajectory.npz")
-        np.testing.assert_array_equal(tr["f_true"], on_disk["f_true"])
+        np.testing.assert_array_equal(tr.f_true, on_disk["f_true"])
     assert summary["best_filter"] == memory.best == written.best
     assert typed.theta_hat_final is not None and typed.gp is None
 
@@ -98,13 +98,13 @@ def test_a_registered_contact_law_and_filter_run_in_a_scenario():
         result = rs.simulate(cfg, filters=["none", "halving"])
         assert calls and result.filters["halving"].steps == 500
         halving = result.trajectory("halving")
-        np.testing.assert_allclose(halving["u_safe"], 0.5 * halving["u_nom"])
+        np.testing.assert_allclose(halving.u_safe, 0.5 * halving.u_nom)
         # the law is the registered one: twice the stiffness at the same penetration
         none = result.trajectory("none")
-        contact = none["x_true"] > 1e-4
-        np.testing.assert_allclose(none["f_true"][contact], np.minimum(
-            0.0, -2.0 * 1000.0 * none["x_true"][contact]
-            - 10.0 * none["xdot_true"][contact]), atol=1e-9)
+        contact = none.x_true > 1e-4
+        np.testing.assert_allclose(none.f_true[contact], np.minimum(
+            0.0, -2.0 * 1000.0 * none.x_true[contact]
+            - 10.0 * none.xdot_true[contact]), atol=1e-9)
         with pytest.raises(ConfigError, match="contact.true.law: 'stiffenin' is not allowed"):
             build_config({"contact": {"true": {"law": "stiffenin"}}})
         with pytest.raises(ConfigError, match="unknown filter 'halvin'.*halving"):

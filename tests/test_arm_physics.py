@@ -449,5 +449,5 @@ def test_kinova_presses_in_the_closed_loop() -> None:
     run = run_filter(cfg, "cbf")
     traj = run.final.trajectory
     assert run.final.stop_reason == "horizon"
-    assert traj["q"].shape == (1500, 9)  # nq = 9 for nv = 6: three (cos, sin) pairs
-    assert np.min(traj["f_true"]) < -7.0 and np.all(traj["f_true"] > cfg.f_limit - 0.05)
+    assert traj.signals["q"].shape == (1500, 9)  # nq = 9 for nv = 6: three (cos, sin) pairs
+    assert np.min(traj.f_true) < -7.0 and np.all(traj.f_true > cfg.f_limit - 0.05)

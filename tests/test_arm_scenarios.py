@@ -102,8 +102,8 @@ def test_replay_draws_that_robot(arm_run):
     """The page holds each of the robot's mesh files once and clones it for every other use."""
     robot, _, s, out = arm_run
     traj = load_replay_trajectory(out / "gpracbf" / "trajectory.npz")
-    assert traj["arm"].robot == robot
-    geoms = traj["arm"].visual_model.geometryObjects
+    assert traj.arm.robot == robot
+    geoms = traj.arm.visual_model.geometryObjects
     files = {g.meshPath for g in geoms}
     commands, clones = _page_commands((out / "replay.html").read_text(encoding="utf-8"))
     meshes = [c for c in commands if c["type"] == "set_object" and (

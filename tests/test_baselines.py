@@ -66,18 +66,18 @@ def test_clip_never_asks_beyond_its_bound_and_the_nominal_tracks_the_clipped_ref
         assert f_ref == (f_des if f_des >= bound else bound)
     run = run_filter(cfg, "clip")
     tr = run.final.trajectory
-    f_ref = np.maximum(tr["f_des"], bound)
-    assert np.any(tr["f_des"] < bound)  # the reference was clipped: the test says something
-    assert np.any(tr["f_des"] != f_ref)
-    np.testing.assert_array_equal(tr["u_safe"], tr["u_nom"])  # clip never overrides
+    f_ref = np.maximum(tr.f_des, bound)
+    assert np.any(tr.f_des < bound)  # the reference was clipped: the test says something
+    assert np.any(tr.f_des != f_ref)
+    np.testing.assert_array_equal(tr.u_safe, tr.u_nom)  # clip never overrides
     # the recorded nominal command is the controller's on the CLIPPED reference, its
     # integrator included (anti-windup never triggers: the command is never overridden)
     n = cfg.nominal
-    err = tr["f_meas"] - f_ref
+    err = tr.f_meas - f_ref
     integral = np.concatenate([[0.0], np.cumsum(err)[:-1]]) * cfg.sim.dt
-    expected = -f_ref + n.kp * err + n.ki * integral - n.kd * tr["xdot_meas"]
-    np.testing.assert_allclose(tr["u_nom"], expected, rtol=0, atol=1e-9)
-    assert run.filter_stats["clipped_steps"] == int(np.sum(tr["f_des"] < bound))
+    expected = -f_ref + n.kp * err + n.ki * integral - n.kd * tr.xdot_meas
+    np.testing.assert_allclose(tr.u_nom, expected, rtol=0, atol=1e-9)
+    assert run.filter_stats["clipped_steps"] == int(np.sum(tr.f_des < bound))
 
 
 @pytest.mark.parametrize("margin", [0.1, 1.0])
@@ -86,10 +86,10 @@ def test_saturate_never_commands_beyond_its_bound(margin):
     run = run_filter(cfg, "saturate")
     tr = run.final.trajectory
     ceiling = -cfg.f_limit - margin
-    assert np.all(tr["u_safe"] <= ceiling)
-    assert np.any(tr["u_nom"] > ceiling)  # the ceiling acted
-    np.testing.assert_array_equal(tr["u_safe"], np.minimum(tr["u_nom"], ceiling))
-    assert run.filter_stats["saturated_steps"] == int(np.sum(tr["u_nom"] > ceiling))
+    assert np.all(tr.u_safe <= ceiling)
+    assert np.any(tr.u_nom > ceiling)  # the ceiling acted
+    np.testing.assert_array_equal(tr.u_safe, np.minimum(tr.u_nom, ceiling))
+    assert run.filter_stats["saturated_steps"] == int(np.sum(tr.u_nom > ceiling))
 
 
 def test_tank_energy_never_negative_on_a_stiff_surface():
@@ -98,17 +98,17 @@ def test_tank_energy_never_negative_on_a_stiff_surface():
     tr, tank = run.final.trajectory, run.constants["tank_energy"]
     capacity = (-cfg.f_limit - 0.5) ** 2 / (2.0 * 1e5)
     assert run.filter_stats["tank_capacity_J"] == pytest.approx(capacity)
-    assert tank.shape == tr["t"].shape and tank[0] == pytest.approx(capacity)
+    assert tank.shape == tr.t.shape and tank[0] == pytest.approx(capacity)
     assert np.all(tank >= 0.0)
     assert tank.min() < 0.02 * capacity  # drawn down to its floor: the test says something
-    assert np.all(tr["feasible"])
-    assert np.any(tr["u_safe"] < tr["u_nom"])  # the tank limited the command
+    assert np.all(tr.feasible)
+    assert np.any(tr.u_safe < tr.u_nom)  # the tank limited the command
     # the work the commands did (the exact work of a held command over each step, on the TRUE
     # displacement) stays within the tank; the semi-implicit integrator and the force's change
     # within a step leave a few per cent between the booked and the true work
-    work = np.cumsum(tr["u_safe"][:-1] * np.diff(tr["x_true"]))
+    work = np.cumsum(tr.u_safe[:-1] * np.diff(tr.x_true))
     assert work.max() <= 1.05 * capacity
-    assert np.max(tr["margin"]) > 0.0 and run.final.steps == cfg.sim.n_steps
+    assert np.max(tr.margin) > 0.0 and run.final.steps == cfg.sim.n_steps
 
 
 def test_tank_admits_the_nearest_command_that_keeps_it_above_its_floor():
@@ -138,9 +138,9 @@ def test_closed_loop_smoke_point_mass(name):
     s = result.filters[name]
     assert s.steps == 1500 and s.completed and not s.diverged and s.contact_made
     assert s.violations == 0 and math.isfinite(s.constrained_mean_margin_N)
-    traj = result.trajectory(name)
-    assert np.all(np.isfinite(traj["u_safe"])) and "f_des" in traj
-    assert ("tank_energy" in traj) == (name == "energy_tank")
+    arrays = result.trajectory_file(name).arrays()  # what its trajectory.npz holds
+    assert np.all(np.isfinite(arrays["u_safe"])) and "f_des" in arrays
+    assert ("tank_energy" in arrays) == (name == "energy_tank")
 
 
 @pytest.mark.slow
@@ -149,4 +149,4 @@ def test_closed_loop_smoke_arm(name):
     result = rs.simulate("panda_case2", filters=[name], overrides=["sim.duration=0.4"])
     s = result.filters[name]
     assert s.steps == 400 and s.completed and not s.diverged and s.contact_made
-    assert np.all(np.isfinite(result.trajectory(name)["u_safe"]))
+    assert np.all(np.isfinite(result.trajectory(name).u_safe))

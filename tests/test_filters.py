@@ -76,11 +76,11 @@ def test_cbf_with_exact_model_keeps_barrier_nonnegative():
             point_mass={"force_noise_std": 0.0})
     run = run_filter(c, "cbf")
     tr = run.final.trajectory
-    assert np.min(tr["h"]) >= -1e-6
-    assert np.min(tr["margin"]) >= -1e-6
-    assert np.max(tr["f_des"] < c.f_limit)  # the profile does ask for more
+    assert np.min(tr.h) >= -1e-6
+    assert np.min(tr.margin) >= -1e-6
+    assert np.max(tr.f_des < c.f_limit)  # the profile does ask for more
     nominal = run_filter(c, "none").final.trajectory
-    assert np.min(nominal["margin"]) < -1.0
+    assert np.min(nominal.margin) < -1.0
 
 
 def test_backend_exception_falls_back_instead_of_crashing():

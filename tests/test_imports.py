@@ -44,7 +44,7 @@ NAMED_BY_STRING: dict[str, set[str]] = {
         "robot_safety.contact", "robot_safety.export", "robot_safety.filters",
         "robot_safety.ik", "robot_safety.metrics", "robot_safety.plants",
         "robot_safety.plants.base", "robot_safety.registry", "robot_safety.replay",
-        "robot_safety.robot", "robot_safety.solvers"},
+        "robot_safety.robot", "robot_safety.solvers", "robot_safety.trajectory"},
     "robot_safety.registry": {  # the providers of the bundled entries
         "robot_safety.filters", "robot_safety.solvers", "robot_safety.plants",
         "robot_safety.contact", "robot_safety.robot"},

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from _trajectories import synthetic
 
 from robot_safety.config import load_config
 from robot_safety.filters.safeguard import FallbackEvent
@@ -15,7 +16,7 @@ from robot_safety.sim import closed_loop
 def _episode(feasible: np.ndarray, stop: str = "horizon",
              events: list[FallbackEvent] | None = None) -> EpisodeResult:
     n = len(feasible)
-    return EpisodeResult(0, n, stop, {"feasible": feasible, "fallback": np.zeros(n, np.int8)},
+    return EpisodeResult(0, n, stop, synthetic(n, feasible=feasible),
                          fallback_events=events or [])
 
 
@@ -51,9 +52,9 @@ def test_an_infeasible_step_never_ends_a_learning_episode():
     run = loop.run(seed=0)
     assert len(run.episodes) >= 2
     for ep in run.episodes:
-        assert ep.steps == cfg.sim.n_steps == len(ep.trajectory["t"]) == 300, ep.index
+        assert ep.steps == cfg.sim.n_steps == len(ep.trajectory.t) == 300, ep.index
         assert ep.stop_reason == "horizon", ep.index
     first = run.episodes[0]
-    assert np.flatnonzero(~first.trajectory["feasible"]).tolist() == list(range(49, 55))
+    assert np.flatnonzero(~first.trajectory.feasible).tolist() == list(range(49, 55))
     assert not first.complete and episode_outcome(first) == "6 infeasible steps"
-    assert all(ep.trajectory["feasible"].all() for ep in run.episodes[1:])
+    assert all(ep.trajectory.feasible.all() for ep in run.episodes[1:])

@@ -134,16 +134,16 @@ def test_a_short_closed_loop_press_is_safe_and_its_true_force_is_the_engines(pre
     cfg, run = press_run
     traj = run.final.trajectory
     assert run.final.stop_reason == "horizon"
-    assert np.min(traj["f_true"]) < -7.0  # it pressed to near the limit
-    assert np.all(traj["f_true"] >= cfg.f_limit - 0.05)
+    assert np.min(traj.f_true) < -7.0  # it pressed to near the limit
+    assert np.all(traj.f_true >= cfg.f_limit - 0.05)
     # the TRUE force is the engine's: re-run the plant open loop on the applied torques
     plant = make_plant(cfg)
     plant.reset(np.random.default_rng([cfg.seed, 0]))
     for k in range(200):
-        assert plant.true_state().f == traj["f_true"][k]
-        assert plant.world.mujoco.normal_force().force == -traj["f_true"][k]
-        plant.world.step(traj["tau"][k])
-    assert traj["contacts"].max() == 1
+        assert plant.true_state().f == traj.f_true[k]
+        assert plant.world.mujoco.normal_force().force == -traj.f_true[k]
+        plant.world.step(traj.signals["tau"][k])
+    assert traj.signals["contacts"].max() == 1
 
 
 def test_a_wipe_tracks_its_path_across_the_plane() -> None:
@@ -152,9 +152,9 @@ def test_a_wipe_tracks_its_path_across_the_plane() -> None:
                                         "mujoco.path.end=[0.5, 0.0, 0.15]"])
     run = run_filter(cfg, "none")
     traj, counters = run.final.trajectory, run.final.counters
-    moving = traj["t"] >= 1.5
-    assert np.all(traj["contacts"][moving] == 1)  # pressed all along
-    distance = traj["p_tcp"][moving][-1, 1] - traj["p_tcp"][moving][0, 1]
+    moving = traj.t >= 1.5
+    assert np.all(traj.signals["contacts"][moving] == 1)  # pressed all along
+    distance = traj.signals["p_tcp"][moving][-1, 1] - traj.signals["p_tcp"][moving][0, 1]
     assert distance > 0.06  # it moved 8 cm along y (less the lag)
     # the tangential error: the controller's model error (~1.6 mm static), the unknown joint
     # friction and armature (~0.6 mm) and the surface's friction (mu f_n = 0.5 x 12 N against
@@ -164,19 +164,21 @@ def test_a_wipe_tracks_its_path_across_the_plane() -> None:
     # over the steps the path was under way (the reference moves from t = 1.5 s on)
     assert counters["path_error_steps"] == pytest.approx(int(np.sum(moving)), abs=2)
     assert counters["path_error_rms_um"] == pytest.approx(
-        1e6 * math.sqrt(np.mean(traj["path_error"][traj["t"] > 1.5] ** 2)), rel=0.05)
+        1e6 * math.sqrt(np.mean(traj.signals["path_error"][traj.t > 1.5] ** 2)), rel=0.05)
 
 
 def test_a_replay_of_a_mujoco_run_draws_its_workpieces(tmp_path, press_run) -> None:
-    from robot_safety.output import trajectory_arrays, write_trajectory
+    from robot_safety.output import trajectory_file, write_trajectory
     from robot_safety.replay import load_replay_trajectory, write_replay
 
     cfg, run = press_run
-    arrays = trajectory_arrays(run, cfg)
-    write_trajectory(tmp_path / "trajectory.npz", arrays)
+    record = trajectory_file(run, cfg)
+    arrays = record.arrays()
+    write_trajectory(tmp_path / "trajectory.npz", record)
     traj = load_replay_trajectory(tmp_path / "trajectory.npz")
-    assert [w.shape for w in traj["workpieces"]] == ["plane"]
-    assert traj["tool"] == ("sphere", 0.01, 0.0) and traj["normal_true"].shape == (1500, 3)
+    assert [w.shape for w in traj.workpieces or ()] == ["plane"]
+    assert traj.tool == ("sphere", 0.01, 0.0) and traj.normal_true is not None
+    assert traj.normal_true.shape == (1500, 3)
     page = write_replay({"cbf": arrays}, tmp_path / "replay.html", fps=10.0)
     paths = {c.get("path", "") for c in _commands(page.read_text(encoding="utf-8"))}
     assert "/meshcat/replay/cbf/workpieces/0_plane" in paths
@@ -201,13 +203,17 @@ def _commands(page: str) -> list[dict]:
 
 
 def test_the_replay_draws_boxes_cylinders_and_spheres(tmp_path) -> None:
-    from robot_safety.replay import _add_workpieces, _Scene
+    from robot_safety.replay import ReplayTrajectory, _add_workpieces, _Scene
+    from robot_safety.robot import load_arm
 
     parts = [Plane((0.0, 0.0, 0.0)), Box((0.5, 0.0, 0.01), (0.1, 0.05, 0.01)),
              Cylinder((0.5, 0.0, 0.1), (0.0, 1.0, 0.0), 0.1, 0.2), Sphere((0.3, 0.0, 0.1), 0.05)]
     scene = _Scene()
-    _add_workpieces(scene, "/meshcat/replay/a/workpieces", {
-        "workpieces": parts, "p_tcp": np.zeros((3, 3)), "normal": np.array([0.0, 0.0, 1.0])})
+    zeros = np.zeros(3)
+    traj = ReplayTrajectory(t=zeros, q=np.zeros((3, 7)), p_tcp=np.zeros((3, 3)), f_true=zeros,
+                            margin=zeros, normal=np.array([0.0, 0.0, 1.0]), plane_point=zeros,
+                            f_limit=-8.0, arm=load_arm("panda"), workpieces=tuple(parts))
+    _add_workpieces(scene, "/meshcat/replay/a/workpieces", traj)
     assert len(scene.steps) == 8  # one object and one pose each
 
 
@@ -298,7 +304,7 @@ def test_a_cylinder_press_follows_the_turning_normal() -> None:
     run = run_filter(cfg, "none")
     traj = run.final.trajectory
     assert run.final.stop_reason == "horizon"
-    n = traj["normal_true"]
+    n = traj.signals["normal_true"]
     turned = math.degrees(math.acos(float(n[0] @ n[-1])))
     assert turned > 40.0  # the arc turns the normal by 50 degrees (the tool lags behind)
     assert run.final.counters["path_error_max_um"] < 10000

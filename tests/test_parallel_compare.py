@@ -37,8 +37,8 @@ def test_jobs_give_the_serial_results(tmp_path):
             for key in (k for k in x.files if k not in TIMING):
                 np.testing.assert_array_equal(x[key], y[key], err_msg=f"{name}: {key}")
         assert serial.filters[name].violations == par.filters[name].violations
-        np.testing.assert_array_equal(serial.trajectory(name)["f_true"],
-                                      par.trajectory(name)["f_true"])
+        np.testing.assert_array_equal(serial.trajectory(name).f_true,
+                                      par.trajectory(name).f_true)
     # the workers' progress reached the caller's callback (a bound method: not picklable)
     assert any(line.startswith("gpracbf: episode 1") for line in lines)
     assert any("in 2 processes" in line for line in lines)

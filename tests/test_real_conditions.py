@@ -39,9 +39,9 @@ def test_fallback_takes_over_on_a_part_far_stiffer_than_the_prior(name):
     tr = ep.trajectory
     assert ep.steps == cfg.sim.n_steps and ep.stop_reason == "horizon"
     assert ep.fallback_events and "bound" in ep.fallback_events[0].reason
-    assert np.any(tr["fallback"] == 1) and np.any(tr["fallback"] == 2)
-    assert float(np.max(-tr["margin"])) <= SENSOR_NOISE
-    assert float(np.min(tr["f_true"])) < -1.0  # it did press: the case is a real contact
+    assert np.any(tr.fallback == 1) and np.any(tr.fallback == 2)
+    assert float(np.max(-tr.margin)) <= SENSOR_NOISE
+    assert float(np.min(tr.f_true)) < -1.0  # it did press: the case is a real contact
 
 
 @pytest.mark.slow
@@ -51,8 +51,8 @@ def test_fallback_takes_over_on_the_arm():
     tr = ep.trajectory
     assert ep.steps == cfg.sim.n_steps
     assert ep.fallback_events
-    assert float(np.max(-tr["margin"])) <= SENSOR_NOISE
-    assert float(np.min(tr["f_true"])) < -1.0
+    assert float(np.max(-tr.margin)) <= SENSOR_NOISE
+    assert float(np.min(tr.f_true)) < -1.0
 
 
 def test_surface_closer_than_declared_fires_the_surface_check():
@@ -67,7 +67,7 @@ def test_surface_closer_than_declared_fires_the_surface_check():
     assert ep.fallback_events
     assert "surface is closer" in ep.fallback_events[0].reason
     assert filt.surface_events >= 1
-    assert float(np.max(-ep.trajectory["margin"])) <= 0.0
+    assert float(np.max(-ep.trajectory.margin)) <= 0.0
     held = {a.name: a.held for a in filt.assumptions()}
     assert held["surface position"] is False
 
@@ -79,7 +79,7 @@ def test_damping_beyond_what_the_filter_accepts_makes_it_hold():
                                   "force_bound.damping_bound=10.0", "point_mass.x0=-0.002",
                                   duration=0.5)
     assert ep.fallback_events and "damping" in ep.fallback_events[0].reason
-    assert float(np.min(ep.trajectory["f_true"])) == 0.0  # it never pressed
+    assert float(np.min(ep.trajectory.f_true)) == 0.0  # it never pressed
     assert not filt.damping_ok
     held = {a.name: a.held for a in filt.assumptions()}
     assert held["damping within |h_0'| / alpha_1"] is False
@@ -99,9 +99,9 @@ def test_a_bias_is_tared_in_free_space_and_reported(bias):
     assert filt.bias == pytest.approx(bias, abs=5 * SENSOR_NOISE / np.sqrt(50))
     tr = ep.trajectory
     # the tool waited in free space for the tare: no approach in the first 50 steps
-    assert float(np.max(tr["x_true"][:50] - tr["x_true"][0])) <= 1e-9
-    assert np.all(np.isnan(tr["f_bound"][:49]))  # the 50th reading completes the tare
-    assert not np.any(tr["fallback"]), "the safeguard fell back on the untared reading"
+    assert float(np.max(tr.x_true[:50] - tr.x_true[0])) <= 1e-9
+    assert np.all(np.isnan(tr.f_bound[:49]))  # the 50th reading completes the tare
+    assert not np.any(tr.fallback), "the safeguard fell back on the untared reading"
     filt.end_episode([], cfg.sim.dt, np.random.default_rng(0))
     held = {a.name: (a.held, a.detail) for a in filt.assumptions()}
     assert held["force sensor unbiased"][0] is True
@@ -141,7 +141,7 @@ def test_a_lagging_sensor_neither_stops_learning_nor_lets_the_force_through(sets
     cfg, filt, ep = first_episode("paper_case2", "gpracbf", "filter.barrier=force_bound", *sets,
                                   duration=2.0)
     assert not ep.fallback_events
-    assert float(np.max(-ep.trajectory["margin"])) <= 0.0
+    assert float(np.max(-ep.trajectory.margin)) <= 0.0
 
 
 def test_coverage_counts_against_a_brute_force_count():
@@ -156,10 +156,10 @@ def test_coverage_counts_against_a_brute_force_count():
     for ep in run.episodes:
         assert not ep.fallback_events  # a resume would restart the window
         tr = ep.trajectory
-        gap = tr["f_meas"] - tr["f_bound"]
+        gap = tr.f_meas - tr.f_bound
         checks = misses = 0
         for k in range(9, len(gap)):
-            if tr["fallback"][k] == 0 and tr["f_bound"][k] < 0.0:
+            if tr.fallback[k] == 0 and tr.f_bound[k] < 0.0:
                 checks += 1
                 misses += float(np.sum(gap[k - 9:k + 1])) < 0.0
         assert ep.counters["bound_checks"] == checks > 100

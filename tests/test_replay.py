@@ -22,6 +22,7 @@ import umsgpack
 from robot_safety.errors import InputError
 from robot_safety.replay import (
     STATE_COLORS,
+    ReplayTrajectory,
     arrow_scale,
     load_replay_trajectory,
     margin_states,
@@ -107,26 +108,24 @@ def test_load_round_trip(tmp_path, trajectory):
     extra = {"f_meas": trajectory["f_true"] + 0.1, "u_safe": np.zeros_like(trajectory["t"])}
     np.savez(path, **trajectory, **extra)
     loaded = load_replay_trajectory(path)
-    arrays = {"t", "q", "p_tcp", "f_true", "margin", "normal", "plane_point", "f_limit"}
-    assert set(loaded) == arrays | {"arm", "robot", "urdf", "joint_names", "package_dirs",
-                                    "filter", "scenario", "frame", "workpieces", "normal_true",
-                                    "tool"}
-    assert loaded["workpieces"] is None and loaded["normal_true"] is None  # a plane run
-    for key in arrays:
-        np.testing.assert_allclose(loaded[key], trajectory[key])
+    assert isinstance(loaded, ReplayTrajectory) and len(loaded) == len(trajectory["t"])
+    assert loaded.workpieces is None and loaded.normal_true is None  # a plane run
+    for key in ("t", "q", "p_tcp", "f_true", "margin", "normal", "plane_point", "f_limit"):
+        np.testing.assert_allclose(getattr(loaded, key), trajectory[key])
     # a file without the arm's names (version 0.1) is the Panda
-    assert loaded["arm"].robot == "panda" and loaded["arm"].model.nq == 7
-    assert loaded["f_limit"].shape == ()
+    assert loaded.arm.robot == "panda" and loaded.arm.model.nq == 7
+    assert isinstance(loaded.f_limit, float)
+    assert validate_replay_trajectory(loaded) is loaded  # checked once
 
 
 def test_missing_optional_keys_are_derived(trajectory):
     data = {k: v for k, v in trajectory.items() if k not in ("margin", "plane_point")}
     out = validate_replay_trajectory(data)
-    np.testing.assert_allclose(out["margin"], trajectory["f_true"] - F_LIMIT)
+    np.testing.assert_allclose(out.margin, trajectory["f_true"] - F_LIMIT)
     first_contact = np.flatnonzero(trajectory["f_true"] < 0)[0]
-    np.testing.assert_allclose(out["plane_point"], trajectory["p_tcp"][first_contact])
+    np.testing.assert_allclose(out.plane_point, trajectory["p_tcp"][first_contact])
     data = {k: v for k, v in trajectory.items() if k != "f_limit"}
-    assert float(validate_replay_trajectory(data)["f_limit"]) == pytest.approx(F_LIMIT)
+    assert validate_replay_trajectory(data).f_limit == pytest.approx(F_LIMIT)
 
 
 def _bad_files(tmp: Path, traj: dict[str, np.ndarray]) -> dict[str, tuple[Path, str]]:

@@ -83,6 +83,7 @@ from robot_safety.replay.trajectory import (
     ARM_KEYS,
     MAX_TRAJECTORY_BYTES,
     PLAUSIBLE_ABS,
+    ReplayTrajectory,
     load_replay_trajectory,
     validate_replay_trajectory,
 )
@@ -96,6 +97,7 @@ __all__ = [
     "NEAR_MARGIN_N",
     "PLAUSIBLE_ABS",
     "STATE_COLORS",
+    "ReplayTrajectory",
     "STATE_NAMES",
     "arrow_scale",
     "load_replay_trajectory",

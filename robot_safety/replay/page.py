@@ -27,20 +27,22 @@ from robot_safety.replay.scale import (
     STATE_NAMES,
 )
 from robot_safety.replay.scene import _build_scene
-from robot_safety.replay.trajectory import validate_replay_trajectory
+from robot_safety.replay.trajectory import ReplayTrajectory, validate_replay_trajectory
 
 logger = logging.getLogger(__name__)
 
 _VIEWER_JS = Path(mg.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
 
 
-def write_replay(trajectories: Mapping[str, Mapping[str, np.ndarray]], out_path: str | Path, *,
+def write_replay(trajectories: Mapping[str, Mapping[str, np.ndarray] | ReplayTrajectory],
+                 out_path: str | Path, *,
                  fps: float = 50.0, title: str = "") -> Path:
     """Write one self-contained HTML page replaying one or several Panda trajectories.
 
     Args:
-        trajectories: name (e.g. the filter) → arrays as in ``trajectory.npz`` (see
-            :func:`validate_replay_trajectory`); several names are shown side by side.
+        trajectories: name (e.g. the filter) → arrays as in ``trajectory.npz`` or a checked
+            :class:`ReplayTrajectory` (see :func:`validate_replay_trajectory`); several names
+            are shown side by side.
         out_path: the ``.html`` file to write (parent folders are created).
         fps: replay frame rate [1/s]; playback is in real time.
         title: page title; defaults to the trajectory names.
@@ -68,14 +70,14 @@ def write_replay(trajectories: Mapping[str, Mapping[str, np.ndarray]], out_path:
     return out_path
 
 
-def _render_page(scene: _Scene, trajs: dict[str, dict[str, Any]], title: str,
+def _render_page(scene: _Scene, trajs: dict[str, ReplayTrajectory], title: str,
                  fps: float) -> str:
     """The page: ``web/replay.html.j2`` with meshcat's viewer, fflate and ``web/replay.js``."""
     readout = {"colors": [f"#{c:06x}" for c in STATE_COLORS], "states": list(STATE_NAMES),
                "near": NEAR_MARGIN_N, "contact_eps": CONTACT_EPS_N, "arms": scene.readout}
     return assets.template("replay.html.j2").render(
         title=title, arrow_cm_per_n=scene.arrow_m_per_n * 100.0, near=NEAR_MARGIN_N, fps=fps,
-        limits=[f"{v:g}" for v in sorted({float(tr["f_limit"]) for tr in trajs.values()})],
+        limits=[f"{v:g}" for v in sorted({tr.f_limit for tr in trajs.values()})],
         colors=[f"#{c:06x}" for c in STATE_COLORS], n_arms=len(trajs),
         viewer_js=assets.inline_script(_VIEWER_JS.read_text(encoding="utf-8"), str(_VIEWER_JS)),
         fflate_js=assets.inline_script(assets.asset("fflate.min.js"), "web/fflate.min.js"),

@@ -7,6 +7,7 @@ path, the force arrow coloured by the safety margin and the label, then aims the
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from typing import Any
@@ -30,6 +31,7 @@ from robot_safety.replay.scale import (
     margin_states,
     replay_frame_indices,
 )
+from robot_safety.replay.trajectory import ReplayTrajectory
 from robot_safety.workpiece import Box, Cylinder, Plane, Sphere
 
 COMPARE_SPACING_M = 0.6  # [m] distance between neighbouring arms along world y
@@ -55,8 +57,8 @@ _FRAME_MARGIN_M = 0.4  # [m] beyond the outer arms' bases kept in view
 _LOOK_ABOVE_CONTACT_M = 0.2  # [m] the camera's target above the mean contact point
 
 
-def _build_scene(trajs: dict[str, dict[str, Any]], fps: float) -> _Scene:
-    largest = max(max(float(np.max(np.abs(tr["f_true"]))), abs(float(tr["f_limit"])))
+def _build_scene(trajs: dict[str, ReplayTrajectory], fps: float) -> _Scene:
+    largest = max(max(float(np.max(np.abs(tr.f_true))), abs(float(tr.f_limit)))
                   for tr in trajs.values())
     scene = _Scene(arrow_m_per_n=arrow_scale(largest))
     window = _RecordingWindow(scene)
@@ -68,9 +70,9 @@ def _build_scene(trajs: dict[str, dict[str, Any]], fps: float) -> _Scene:
     for (name, traj), y_offset in zip(trajs.items(), offsets, strict=True):
         root = f"{_ROOT}/{_unique_node_name(name, used)}"
         scene.send(SetTransform(_translation([0.0, float(y_offset), 0.0]), _path(root)))
-        idx = replay_frame_indices(traj["t"], fps)
-        times = ((traj["t"][idx] - traj["t"][idx[0]]) * fps).tolist()  # [frames]
-        arm = traj["arm"]
+        idx = replay_frame_indices(traj.t, fps)
+        times = ((traj.t[idx] - traj.t[idx[0]]) * fps).tolist()  # [frames]
+        arm = traj.arm
         model, visual_model = arm.model, arm.visual_model
 
         # Arm: Pinocchio's meshcat visualizer loads the visual model (each mesh file sent
@@ -81,7 +83,7 @@ def _build_scene(trajs: dict[str, dict[str, Any]], fps: float) -> _Scene:
         window.reuse = (f"{first}/arm", f"{root}/arm") if first != root else None
         viz.loadViewerModel(rootNodeName=root[len("/meshcat/"):] + "/arm")
         window.reuse = None
-        for node, matrices in _placements(viz, window, traj["q"][idx]).items():  # (frames, 4, 4)
+        for node, matrices in _placements(viz, window, traj.q[idx]).items():  # (frames, 4, 4)
             scale = np.linalg.norm(matrices[:, :3, :3], axis=1)  # column norms: the mesh scale
             rotations = matrices[:, :3, :3] / scale[:, None, :]
             scene.send(SetTransform(matrices[0], _path(node)))
@@ -91,33 +93,33 @@ def _build_scene(trajs: dict[str, dict[str, Any]], fps: float) -> _Scene:
                 tracks["scale"] = scale.tolist()
             _animate(scene, node, fps, times, **tracks)
 
-        if traj.get("workpieces"):
+        if traj.workpieces:
             _add_workpieces(scene, f"{root}/workpieces", traj)
         else:
             _add_surface(scene, f"{root}/surface", traj)
-        if traj.get("tool") and traj.get("frame") and arm.model.existFrame(traj["frame"]):
+        if traj.tool and traj.frame and arm.model.existFrame(traj.frame):
             _add_tool(scene, f"{root}/tool", traj, idx, fps, times)
-        _add_path(scene, f"{root}/tcp_path", traj["p_tcp"][idx])
+        _add_path(scene, f"{root}/tcp_path", traj.p_tcp[idx])
         _add_force_arrow(scene, f"{root}/contact_force", traj, idx, fps, times)
         _add_label(scene, f"{root}/label", name, traj, camera_direction)
         scene.readout.append({
-            "name": name, "t": np.round(traj["t"][idx] - traj["t"][idx[0]], 6).tolist(),
-            "f": np.round(traj["f_true"][idx], 3).tolist(),
-            "m": np.round(traj["margin"][idx], 3).tolist(),
-            "min_margin": round(float(np.min(traj["margin"])), 3),
-            "below": int(np.sum(traj["margin"] < 0.0))})
+            "name": name, "t": np.round(traj.t[idx] - traj.t[idx[0]], 6).tolist(),
+            "f": np.round(traj.f_true[idx], 3).tolist(),
+            "m": np.round(traj.margin[idx], 3).tolist(),
+            "min_margin": round(float(np.min(traj.margin)), 3),
+            "below": int(np.sum(traj.margin < 0.0))})
 
     _set_camera(scene, trajs, offsets, camera_direction)
     scene.send(SetAnimation(scene.animation, play=True, repetitions=1))
     return scene
 
 
-def _add_surface(scene: _Scene, node: str, traj: dict[str, np.ndarray]) -> None:
+def _add_surface(scene: _Scene, node: str, traj: ReplayTrajectory) -> None:
     """Thin box whose top face lies on the contact plane, centred under the TCP path."""
-    n, p0 = traj["normal"], traj["plane_point"]
+    n, p0 = traj.normal, traj.plane_point
     rot = _frame_with_z(n)
     e1, e2 = rot[:, 0], rot[:, 1]
-    p = traj["p_tcp"]
+    p = traj.p_tcp
     lo = np.array([np.min(p @ e1), np.min(p @ e2)])
     hi = np.array([np.max(p @ e1), np.max(p @ e2)])
     mid = (lo + hi) / 2.0
@@ -128,14 +130,14 @@ def _add_surface(scene: _Scene, node: str, traj: dict[str, np.ndarray]) -> None:
     scene.send(SetTransform(_homogeneous(rot, centre), _path(node)))
 
 
-def _add_workpieces(scene: _Scene, node: str, traj: dict[str, Any]) -> None:
+def _add_workpieces(scene: _Scene, node: str, traj: ReplayTrajectory) -> None:
     """The recorded workpieces at their TRUE poses: a plane as a patch, the others as solids."""
     color = 0xB9A88C
-    for i, w in enumerate(traj["workpieces"]):
+    for i, w in enumerate(traj.workpieces or ()):
         path = f"{node}/{i}_{w.shape}"
         if isinstance(w, Plane):
-            _add_surface(scene, path, {**traj, "normal": np.array(w.normal),
-                                       "plane_point": np.array(w.point)})
+            _add_surface(scene, path, dataclasses.replace(
+                traj, normal=np.array(w.normal), plane_point=np.array(w.point)))
             continue
         if isinstance(w, Box):
             geometry: Any = mg.Box([2.0 * h for h in w.half_sizes])
@@ -156,15 +158,17 @@ def _add_workpieces(scene: _Scene, node: str, traj: dict[str, Any]) -> None:
 _Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
-def _add_tool(scene: _Scene, node: str, traj: dict[str, Any], idx: np.ndarray, fps: float,
+def _add_tool(scene: _Scene, node: str, traj: ReplayTrajectory, idx: np.ndarray, fps: float,
               times: list[float]) -> None:
     """The tool (a ball tip or a disc) on the contact frame, moving with it."""
-    shape, radius, thickness = traj["tool"]
-    arm = traj["arm"]
+    if traj.tool is None:
+        return
+    shape, radius, thickness = traj.tool
+    arm = traj.arm
     model, data = arm.model, arm.model.createData()
-    fid = model.getFrameId(traj["frame"])
+    fid = model.getFrameId(traj.frame)
     positions, quats = [], []
-    for q in traj["q"][idx]:
+    for q in traj.q[idx]:
         pin.framesForwardKinematics(model, data, q)
         oMf = data.oMf[fid]
         positions.append(np.array(oMf.translation).tolist())
@@ -191,25 +195,25 @@ def _add_path(scene: _Scene, node: str, p_tcp: np.ndarray) -> None:
     scene.send(cmd)
 
 
-def _add_force_arrow(scene: _Scene, node: str, traj: dict[str, np.ndarray], idx: np.ndarray,
+def _add_force_arrow(scene: _Scene, node: str, traj: ReplayTrajectory, idx: np.ndarray,
                      fps: float, times: list[float]) -> None:
     """Arrow at the TCP along +normal, length ∝ |f_c|, one pre-coloured copy per safety state."""
-    f = traj["f_true"][idx]
-    state = margin_states(traj["margin"][idx])
+    f = traj.f_true[idx]
+    state = margin_states(traj.margin[idx])
     in_contact = np.abs(f) > CONTACT_EPS_N
     length = np.where(in_contact, np.abs(f) * scene.arrow_m_per_n, 0.0)
     head = np.minimum(_HEAD_LENGTH_M, 0.5 * length)
     shaft = length - head
     # Arrow frame: +y (three.js cylinder axis) along the outward normal.
-    rot = _frame_with_z(traj["normal"])[:, [1, 2, 0]]
-    scene.send(SetTransform(_homogeneous(rot, traj["p_tcp"][idx[0]]), _path(node)))
-    normals = traj.get("normal_true")
+    rot = _frame_with_z(traj.normal)[:, [1, 2, 0]]
+    scene.send(SetTransform(_homogeneous(rot, traj.p_tcp[idx[0]]), _path(node)))
+    normals = traj.normal_true
     if normals is None:
-        _animate(scene, node, fps, times, position=traj["p_tcp"][idx].tolist())
+        _animate(scene, node, fps, times, position=traj.p_tcp[idx].tolist())
     else:  # the normal turns with the part: the arrow follows it
         quats = [pin.Quaternion(_frame_with_z(nk)[:, [1, 2, 0]]).coeffs().tolist()
                  for nk in normals[idx]]
-        _animate(scene, node, fps, times, position=traj["p_tcp"][idx].tolist(),
+        _animate(scene, node, fps, times, position=traj.p_tcp[idx].tolist(),
                  quaternion=quats)
 
     shaft_scale = np.maximum(shaft, _TINY_SCALE)
@@ -242,16 +246,16 @@ def _add_force_arrow(scene: _Scene, node: str, traj: dict[str, np.ndarray], idx:
     cmd = SetObject(disc, material, _path(mark)).lower()
     cmd["object"]["object"]["renderOrder"] = 11
     scene.send(cmd)
-    limit_length = abs(float(traj["f_limit"])) * scene.arrow_m_per_n
+    limit_length = abs(float(traj.f_limit)) * scene.arrow_m_per_n
     scene.send(SetTransform(_translation([0.0, limit_length, 0.0]), _path(mark)))
     scene.send(SetProperty("visible", bool(in_contact[0]), _path(mark)))
     _animate(scene, mark, fps, times, visible=in_contact.tolist())
 
 
-def _add_label(scene: _Scene, node: str, name: str, traj: dict[str, np.ndarray],
+def _add_label(scene: _Scene, node: str, name: str, traj: ReplayTrajectory,
                camera_direction: np.ndarray) -> None:
     """Name and minimum margin on a plate coloured by the worst state, turned to the camera."""
-    margin = traj["margin"]
+    margin = traj.margin
     worst = int(np.max(margin_states(margin)))
     facing = camera_direction * np.array([1.0, 1.0, 0.0])
     normal = facing / np.linalg.norm(facing)
@@ -276,7 +280,7 @@ def _add_label(scene: _Scene, node: str, name: str, traj: dict[str, np.ndarray],
         scene.send(SetTransform(_translation([0.0, shift, 0.004]), _path(text_node)))
 
 
-def _set_camera(scene: _Scene, trajs: dict[str, dict[str, np.ndarray]], offsets: np.ndarray,
+def _set_camera(scene: _Scene, trajs: dict[str, ReplayTrajectory], offsets: np.ndarray,
                 camera_direction: np.ndarray) -> None:
     """Aim just above the contact, from the front right, as close as fits every arm.
 
@@ -291,8 +295,8 @@ def _set_camera(scene: _Scene, trajs: dict[str, dict[str, np.ndarray]], offsets:
     """
     points = []
     for tr in trajs.values():
-        contact = np.abs(tr["f_true"]) > CONTACT_EPS_N
-        points.append(np.mean(tr["p_tcp"][contact] if np.any(contact) else tr["p_tcp"], axis=0))
+        contact = np.abs(tr.f_true) > CONTACT_EPS_N
+        points.append(np.mean(tr.p_tcp[contact] if np.any(contact) else tr.p_tcp, axis=0))
     tcp = np.mean(points, axis=0)
     look_at = np.array([tcp[0], 0.0, tcp[2] + _LOOK_ABOVE_CONTACT_M])
     for node in (_ROOT, "/Grid", "/Axes"):

@@ -12,6 +12,7 @@ import logging
 import math
 import zipfile
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ import numpy as np
 from robot_safety.errors import ConfigError, InputError
 from robot_safety.replay.scale import CONTACT_EPS_N
 from robot_safety.robot import Arm, load_arm
-from robot_safety.workpiece import workpieces_from_arrays
+from robot_safety.workpiece import Workpiece, workpieces_from_arrays
 
 logger = logging.getLogger(__name__)
 
@@ -31,7 +32,52 @@ _REQUIRED_KEYS: tuple[str, ...] = ("t", "f_true")
 MAX_TRAJECTORY_BYTES: int = 2 * 2**30
 
 
-def load_replay_trajectory(path: str | Path) -> dict[str, Any]:
+@dataclass(frozen=True, eq=False)
+class ReplayTrajectory:
+    """A trajectory checked for a replay (:func:`validate_replay_trajectory`), SI units.
+
+    Attributes:
+        t: time (N,) [s], non-decreasing.
+        q: joint positions (N, nq) [rad].
+        p_tcp: the TCP (N, 3) [m].
+        f_true: the TRUE normal force (N,) [N], negative when pressing.
+        margin: ``f_true - f_limit`` (N,) [N].
+        normal: the plane's outward unit normal (3,).
+        plane_point: a point of the contact plane (3,) [m].
+        f_limit: the force limit [N].
+        arm: the recorded arm, rebuilt (:class:`~robot_safety.robot.Arm`).
+        workpieces: the recorded parts, or ``None`` (a plane through ``plane_point``).
+        normal_true: the TRUE unit normal per step (N, 3), or ``None``.
+        tool: ``(shape, radius, thickness)`` [m], or ``None``.
+        frame: the contact frame's name (``""`` when not recorded).
+        filter, scenario: what the run was (``""`` when not recorded).
+        package_dirs: where the arm's meshes were found.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    p_tcp: np.ndarray
+    f_true: np.ndarray
+    margin: np.ndarray
+    normal: np.ndarray
+    plane_point: np.ndarray
+    f_limit: float
+    arm: Arm
+    workpieces: tuple[Workpiece, ...] | None = None
+    normal_true: np.ndarray | None = None
+    tool: tuple[str, float, float] | None = None
+    frame: str = ""
+    filter: str = ""
+    scenario: str = ""
+    package_dirs: tuple[str, ...] = ()
+
+    def __len__(self) -> int:
+        """Recorded steps."""
+        return len(self.t)
+
+
+
+def load_replay_trajectory(path: str | Path) -> ReplayTrajectory:
     """Load a ``trajectory.npz`` of an arm plant and check it can be replayed.
 
     Args:
@@ -40,7 +86,7 @@ def load_replay_trajectory(path: str | Path) -> dict[str, Any]:
             ``plane_point`` (3,) is optional (see :func:`validate_replay_trajectory`).
 
     Returns:
-        The arrays of :func:`validate_replay_trajectory`.
+        The checked trajectory (:func:`validate_replay_trajectory`).
 
     Raises:
         InputError: the file is missing, not a readable npz archive, lacks the arm's keys (a
@@ -118,30 +164,27 @@ def _check_npy_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, source: str) -
                          f"of it: a damaged or forged file")
 
 
-def validate_replay_trajectory(data: Mapping[str, Any], *,
-                               source: str = "trajectory") -> dict[str, Any]:
+def validate_replay_trajectory(data: Mapping[str, Any] | ReplayTrajectory, *,
+                               source: str = "trajectory") -> ReplayTrajectory:
     """Check the arrays a replay needs and complete the derivable ones.
 
     Args:
-        data: named arrays as in ``<filter>/trajectory.npz`` (extra keys are ignored).
+        data: named arrays as in ``<filter>/trajectory.npz`` (extra keys are ignored), or an
+            already checked :class:`ReplayTrajectory` (returned as it is).
         source: name of the trajectory in error messages.
 
     Returns:
-        A new dict with float arrays ``t`` (N,) [s], ``q`` (N, nq) [rad], ``p_tcp`` (N, 3) [m],
-        ``f_true`` (N,) [N], ``margin`` (N,) [N], ``normal`` (3,) (unit), ``plane_point`` (3,)
-        [m] and 0-d ``f_limit`` [N]. A missing ``margin`` is ``f_true - f_limit``, a missing
+        The :class:`ReplayTrajectory`. A missing ``margin`` is ``f_true - f_limit``, a missing
         ``f_limit`` is the median of ``f_true - margin``, a missing ``plane_point`` is the TCP
         at the first contact sample (or, without contact, 5 cm beyond the path's deepest point
-        along ``-normal``). Optional, else ``None``: ``workpieces`` (the recorded parts),
-        ``normal_true`` (N, 3) (the TRUE normal per step, unit), ``tool`` (shape, radius,
-        thickness); ``frame`` the contact frame's name (``""`` when not recorded). The arm:
-        string ``robot``, ``urdf``, tuples ``joint_names`` and ``package_dirs`` (absent: the
-        Panda of version 0.1's files), and the ``arm`` itself (:class:`~robot_safety.robot.Arm`,
-        rebuilt from them; ``nq`` = its joints).
+        along ``-normal``). The arm is rebuilt from the strings ``robot``, ``urdf``,
+        ``joint_names`` and ``package_dirs`` (absent: the Panda of version 0.1's files).
 
     Raises:
         InputError: a key is missing, an array has the wrong shape, or a value is not finite.
     """
+    if isinstance(data, ReplayTrajectory):
+        return data
     missing_arm = [k for k in ARM_KEYS if k not in data]
     if missing_arm:
         raise InputError(f"{source}: missing arm key(s) {_names(missing_arm)} — a replay needs "
@@ -208,7 +251,7 @@ def validate_replay_trajectory(data: Mapping[str, Any], *,
         except ConfigError as exc:
             raise InputError(f"{source}: {exc}") from None
     normals = None
-    if data.get("normal_true") is not None:  # None: an already validated trajectory's
+    if "normal_true" in data:
         normals = _float_array(data["normal_true"], "normal_true", source)
         _check_shape(normals, "normal_true", ("N", 3), source, n)
         norms = np.linalg.norm(normals, axis=1)
@@ -219,14 +262,12 @@ def validate_replay_trajectory(data: Mapping[str, Any], *,
         size = _float_array(data["tool_size"], "tool_size", source).reshape(-1)
         _check_shape(size, "tool_size", (2,), source, n)
         tool = (_text(data, "tool_shape"), float(size[0]), float(size[1]))
-    return {"arm": arm, "workpieces": workpieces, "normal_true": normals, "tool": tool,
-            "frame": _text(data, "frame"), "robot": np.array(arm.robot if not arm.urdf else ""),
-            "urdf": np.array(arm.urdf), "joint_names": np.array(arm.joint_names),
-            "package_dirs": np.array(_package_dirs(data), dtype=str),
-            "filter": _text(data, "filter"), "scenario": _text(data, "scenario"),
-            "t": t, "q": arrays["q"], "p_tcp": arrays["p_tcp"], "f_true": f_true,
-            "margin": margin, "normal": normal, "plane_point": plane_point,
-            "f_limit": np.asarray(f_limit)}
+    return ReplayTrajectory(
+        t=t, q=arrays["q"], p_tcp=arrays["p_tcp"], f_true=f_true, margin=margin, normal=normal,
+        plane_point=plane_point, f_limit=f_limit, arm=arm,
+        workpieces=None if workpieces is None else tuple(workpieces), normal_true=normals,
+        tool=tool, frame=_text(data, "frame"), filter=_text(data, "filter"),
+        scenario=_text(data, "scenario"), package_dirs=tuple(_package_dirs(data)))
 
 
 def _text(data: Mapping[str, Any], key: str) -> str:

@@ -157,41 +157,26 @@ def _arm_rows(points: int, steps: int, rng: np.random.Generator) -> list[BenchRo
     return rows
 
 
-def _plant_rows(label: str, scenario: str, points: int,
-                rng: np.random.Generator) -> list[BenchRow]:
-    from robot_safety.nominal import NominalForceController
-    from robot_safety.plants import make_plant
-    from robot_safety.profiles import ForceProfile
+def _plant_rows(label: str, scenario: str, points: int, rng: np.random.Generator,
+                overrides: list[str] | None = None) -> list[BenchRow]:
+    from robot_safety.sim import closed_loop
 
-    # A bare loop, not sim.run_episode: this times plant + inner loop + filter without the
-    # per-step recording of trajectories.
-    cfg = load_config(scenario)
+    # The package's one loop (ClosedLoop.run_episode, its recording included), one episode with
+    # the GP loaded as after learning; each step's time is the loop's own step_time_us.
+    cfg = load_config(scenario, overrides)
     rows = []
-    profile = ForceProfile(cfg.profile)
     for name in filter_names():
-        plant = make_plant(cfg)
-        filt = make_filter(name, cfg, plant.mass, plant.axis_noise_std, plant.force_noise_std)
-        _load_gp(filt, points, rng)
-        nominal = NominalForceController(cfg.nominal, cfg.sim.dt)
-        plant.reset(np.random.default_rng(1))
-        n = cfg.sim.n_steps
-        times = np.empty(n)
+        loop = closed_loop(cfg, name)
+        _load_gp(loop.filt, points, rng)
         t_start = time.perf_counter()
-        for k in range(n):
-            t0 = time.perf_counter()
-            meas = plant.measured()
-            f_ref = filt.reference(profile(k * cfg.sim.dt))
-            u_nom = nominal.command(meas, f_ref)
-            out = filt.filter(meas, u_nom)
-            plant.step(out.u)
-            filt.after_step(cfg.sim.dt)
-            nominal.update(meas, f_ref, abs(out.u - u_nom) > 1e-9)
-            times[k] = time.perf_counter() - t0
+        episode, _ = loop.run_episode(0, np.random.default_rng(1))
         wall = time.perf_counter() - t_start
-        rows.append(BenchRow(f"{label} closed-loop step {name}", float(np.median(times) * 1e6),
-                             float(np.percentile(times, 99) * 1e6),
-                             f"{scenario}: {cfg.sim.duration:g} s episode in {wall:.2f} s, "
-                             f"real-time factor {cfg.sim.duration / wall:.1f}x"))
+        times = episode.trajectory.step_time_us
+        simulated = episode.steps * cfg.sim.dt
+        rows.append(BenchRow(f"{label} closed-loop step {name}", float(np.median(times)),
+                             float(np.percentile(times, 99)),
+                             f"{scenario}: {simulated:g} s episode in {wall:.2f} s, "
+                             f"real-time factor {simulated / wall:.1f}x"))
     return rows
 
 

@@ -378,9 +378,10 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
     for key in ("barrier", "fallback_events", "fallback_steps"):
         stats.pop(key, None)
     theta = final.theta_hat
-    theta_final = stats.pop("theta_hat_final", None)  # an adaptive filter's last estimate
+    own: Any = stats.pop("theta_hat_final", None)  # an adaptive filter's last estimate
+    theta_final = None if own is None else [float(v) for v in own]
     if theta_final is None and theta.ndim == 2 and len(theta):
-        theta_final = theta[-1].tolist()  # the last [k, b] the filter used
+        theta_final = [float(v) for v in theta[-1]]  # the last [k, b] the filter used
     fields: dict[str, Any] = dict(
         name=run.filter_name, barrier=run.barrier, status="unknown",
         steps=int(m["steps"]), violations=int(m["violations"]),
@@ -406,7 +407,7 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
         filter_time_us=Timing.of(final.filter_time_us),
         step_time_us=Timing.of(final.step_time_us),
         counters=dict(run.final.counters),
-        theta_hat_final=None if theta_final is None else [float(v) for v in theta_final],
+        theta_hat_final=theta_final,
         gp=gp, episode_log=episodes, filter_stats=stats)
     fields["status"] = safety_status(fields)
     return FilterSummary(**fields)

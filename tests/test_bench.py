@@ -43,3 +43,17 @@ def test_bench_json_records_the_machine(tmp_path):
     for row in data["rows"]:
         shown = float(table[row["case"]][len(row["case"]):].split()[2])
         assert shown == pytest.approx(row["naive_over_this"], abs=0.051), row["case"]
+
+
+def test_the_arm_rows_time_the_packages_own_loop():
+    """Each closed-loop row runs ClosedLoop.run_episode (no loop of its own): one row per
+    filter, the whole episode run, the step times those the loop recorded."""
+    import numpy as np
+
+    from robot_safety import bench
+
+    rows = bench._plant_rows("arm", "panda_case2", 20, np.random.default_rng(0),
+                             ["sim.duration=0.05"])
+    assert [r.case for r in rows] == [f"arm closed-loop step {n}" for n in bench.filter_names()]
+    for r in rows:
+        assert 0 < r.median_us <= r.p99_us and "0.05 s episode in" in r.note, r

@@ -38,6 +38,7 @@ def test_readme_example_runs_as_written(tmp_path):
     assert lines[0].startswith("apply ") and "feasible True" in lines[0]
     assert re.fullmatch(r"cbf safe 0 [0-9.]+", lines[1]) and lines[2].startswith("racbf safe 0")
     assert lines[3] == "least conservative safe filter: cbf"
+    assert re.fullmatch(r"largest TRUE force -[0-9.]+ N over 2000 steps", lines[4]), lines[4]
     assert not list(tmp_path.glob("runs"))  # no files without out_dir
 
 

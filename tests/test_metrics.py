@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -11,6 +12,7 @@ from _trajectories import synthetic
 from robot_safety.config import load_config
 from robot_safety.loop import EpisodeResult, RunResult
 from robot_safety.metrics import (
+    _ENTRY_KEYS,
     FilterSummary,
     force_noise_std,
     safety_status,
@@ -83,6 +85,9 @@ def test_a_summary_json_entry_reads_back_to_the_same_typed_summary():
         assert back.gp == s.gp and (back.gp is not None) == (name == "gpracbf"), name
         assert back.theta_hat_final == s.theta_hat_final and back.status == s.status, name
         assert _jsonable(back.filter_stats) == _jsonable(s.filter_stats), name
+        # every key the typed fields write is known to from_dict (a new field goes there too)
+        written = set(dataclasses.replace(s, counters={}, filter_stats={}).to_dict())
+        assert written <= _ENTRY_KEYS, (name, written - _ENTRY_KEYS)
     assert s.counters, "the arm's run has counters: the split is tested"
 
 

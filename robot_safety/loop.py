@@ -259,7 +259,7 @@ class ClosedLoop:
             if progress is not None:
                 progress(f"{filt.name}: episode {i + 1} {episode_outcome(ep)}; GP points "
                          f"{filt.stats().get('gp_points', 0)}")
-        stats = {**filt.stats(), **filt.fallback_stats()}
+        stats = filt.stats()
         if learns:  # how learning ended, not the filter's state after its last update
             stats["learning_status"] = stop
         return RunResult(filt.name, episodes, stats, {**self.plant.constants(), **filt.arrays()},

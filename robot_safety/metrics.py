@@ -374,9 +374,6 @@ def summarize(run: RunResult, f_limit: float, force_noise_std: float = 0.0) -> F
                        sigma_mean=float(np.mean(final.gp_sigma)),
                        sigma_mean_constrained=(float(np.mean(final.gp_sigma[constrained]))
                                                if np.any(constrained) else float("nan")))
-    # one source for each number: the fields below own these, the filter's own numbers do not
-    for key in ("barrier", "fallback_events", "fallback_steps"):
-        stats.pop(key, None)
     theta = final.theta_hat
     own: Any = stats.pop("theta_hat_final", None)  # an adaptive filter's last estimate
     theta_final = None if own is None else [float(v) for v in own]

@@ -94,10 +94,7 @@ class Trajectory:
         Raises:
             ValueError: a row of the wrong length, or a signal of another length than the rows.
         """
-        for k, row in enumerate(rows):
-            if len(row) != len(COLUMNS):
-                raise ValueError(f"row {k} has {len(row)} values, expected {len(COLUMNS)} "
-                                 f"(one per column of COLUMNS)")
+        # strict: every row as long as the first, and that one value per column
         columns = list(zip(*rows, strict=True)) if rows else [()] * len(COLUMNS)
         arrays = {name: np.asarray(v) for name, v in zip(COLUMNS, columns, strict=True)}
         arrays["feasible"] = arrays["feasible"].astype(bool)

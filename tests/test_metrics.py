@@ -108,6 +108,8 @@ def test_the_trajectory_fields_are_its_columns_and_the_file_holds_them_in_order(
     keys = list(record.arrays())
     assert keys == [c for c in COLUMNS if c not in ("gp_mu", "gp_sigma")] + [
         "q", "normal", "f_limit", "filter", "scenario", "plant"]
+    with pytest.raises(ValueError):  # a row without one value per column
+        Trajectory.from_rows([row[:-1] for row in rows])
     with pytest.raises(ValueError, match="has 2 values for 3 steps"):
         Trajectory.from_rows(rows, {"q": [np.zeros(7)] * 2})
     with pytest.raises(ValueError, match="name of a column"):

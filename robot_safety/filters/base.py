@@ -228,10 +228,6 @@ class SafetyFilter:
         """A failed online check of the filter's assumptions at this step, or None."""
         return None
 
-    def fallback_stats(self) -> dict[str, object]:
-        """The safeguard's totals (none without one)."""
-        return {} if self.safeguard is None else self.safeguard.stats()
-
     def after_step(self, dt: float) -> None:
         """Called after the plant advanced one step (adaptation)."""
 

@@ -976,7 +976,7 @@ class ForceBoundFilter(SafetyFilter):
 
     def stats(self) -> dict[str, object]:
         """GP and trend numbers for the summary, and the assumptions as checked."""
-        return {"barrier": self.barrier_name, "gp_points": self.force_gp.n_points,
+        return {"gp_points": self.force_gp.n_points,
                 "accel_gp_points": self.accel_gp.n_points, "beta": self.cfg.beta,
                 "beta_mode": "constant", "accel_beta": self.cfg.accel_beta,
                 "gp_amplitudes": list(self.force_gp.amplitudes),

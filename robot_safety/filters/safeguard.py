@@ -94,8 +94,8 @@ class SafeguardCounts:
     """What the safeguard did in one episode.
 
     Attributes:
-        events: switches into the retraction, in order.
-        steps: steps in ``retract`` or ``hold``.
+        events: switches into the retraction, in order (the steps the fallback acted are
+            the loop's: the trajectory's ``fallback`` column).
         bound_checks: steps of the filter's own command, in contact, whose window of readings
             tested the certified bound.
         bound_misses: those whose window mean fell below the bound: the bound's coverage, on
@@ -103,7 +103,6 @@ class SafeguardCounts:
     """
 
     events: list[FallbackEvent] = field(default_factory=list)
-    steps: int = 0
     bound_checks: int = 0
     bound_misses: int = 0
 
@@ -148,7 +147,6 @@ class Safeguard:
         self.mode = Mode.NORMAL
         self.counts = SafeguardCounts()
         self.total_events = 0
-        self.total_steps = 0
         self._k = 0
         self._f: deque[float] = deque(maxlen=cfg.window)
         self._gap: deque[float] = deque(maxlen=cfg.window)
@@ -254,8 +252,6 @@ class Safeguard:
                 self.counts.bound_checks += 1
                 self.counts.bound_misses += sum(self._gap) < 0.0
             return u, Mode.NORMAL
-        self.counts.steps += 1
-        self.total_steps += 1
         if self.mode == Mode.RETRACT:
             return self.u_retract, Mode.RETRACT
         cfg = self.cfg
@@ -272,7 +268,3 @@ class Safeguard:
             return cap, Mode.HOLD
         self._integral += error * self.dt
         return hold, Mode.HOLD
-
-    def stats(self) -> dict[str, object]:
-        """Totals over every episode, for the summary."""
-        return {"fallback_events": self.total_events, "fallback_steps": self.total_steps}

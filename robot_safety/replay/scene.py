@@ -58,7 +58,7 @@ _LOOK_ABOVE_CONTACT_M = 0.2  # [m] the camera's target above the mean contact po
 
 
 def _build_scene(trajs: dict[str, ReplayTrajectory], fps: float) -> _Scene:
-    largest = max(max(float(np.max(np.abs(tr.f_true))), abs(float(tr.f_limit)))
+    largest = max(max(float(np.max(np.abs(tr.f_true))), abs(tr.f_limit))
                   for tr in trajs.values())
     scene = _Scene(arrow_m_per_n=arrow_scale(largest))
     window = _RecordingWindow(scene)
@@ -246,7 +246,7 @@ def _add_force_arrow(scene: _Scene, node: str, traj: ReplayTrajectory, idx: np.n
     cmd = SetObject(disc, material, _path(mark)).lower()
     cmd["object"]["object"]["renderOrder"] = 11
     scene.send(cmd)
-    limit_length = abs(float(traj.f_limit)) * scene.arrow_m_per_n
+    limit_length = abs(traj.f_limit) * scene.arrow_m_per_n
     scene.send(SetTransform(_translation([0.0, limit_length, 0.0]), _path(mark)))
     scene.send(SetProperty("visible", bool(in_contact[0]), _path(mark)))
     _animate(scene, mark, fps, times, visible=in_contact.tolist())

@@ -297,6 +297,10 @@ def test_page_readout_data_follows_the_trajectory(single_page, trajectory):
     np.testing.assert_allclose(arm["m"], trajectory["margin"][idx], atol=1e-3)
     assert arm["min_margin"] == pytest.approx(float(trajectory["margin"].min()), abs=1e-3)
     assert arm["below"] == int(np.sum(trajectory["margin"] < 0))
+    # the readout words a frame's margin, never a verdict: this run violated (below > 0), and
+    # where its force is back within the limit the page must not call it "safe"
+    assert arm["below"] > 0 and readout["states"] == ["clear", "near limit", "violated"]
+    assert "safe" not in " ".join(readout["states"])
 
 
 @pytest.mark.parametrize(("key", "value", "unit"), [("q", 1e300, "rad"), ("p_tcp", 1e30, "m"),

@@ -23,8 +23,8 @@ from robot_safety.replay.recorder import _Scene
 from robot_safety.replay.scale import (
     CONTACT_EPS_N,
     NEAR_MARGIN_N,
+    READOUT_WORDS,
     STATE_COLORS,
-    STATE_NAMES,
 )
 from robot_safety.replay.scene import _build_scene
 from robot_safety.replay.trajectory import ReplayTrajectory, validate_replay_trajectory
@@ -73,7 +73,7 @@ def write_replay(trajectories: Mapping[str, Mapping[str, np.ndarray] | ReplayTra
 def _render_page(scene: _Scene, trajs: dict[str, ReplayTrajectory], title: str,
                  fps: float) -> str:
     """The page: ``web/replay.html.j2`` with meshcat's viewer, fflate and ``web/replay.js``."""
-    readout = {"colors": [f"#{c:06x}" for c in STATE_COLORS], "states": list(STATE_NAMES),
+    readout = {"colors": [f"#{c:06x}" for c in STATE_COLORS], "states": list(READOUT_WORDS),
                "near": NEAR_MARGIN_N, "contact_eps": CONTACT_EPS_N, "arms": scene.readout}
     return assets.template("replay.html.j2").render(
         title=title, arrow_cm_per_n=scene.arrow_m_per_n * 100.0, near=NEAR_MARGIN_N, fps=fps,

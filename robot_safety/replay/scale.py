@@ -19,6 +19,9 @@ CONTACT_EPS_N = 1e-9  # [N] |f_c| above which the arrow is shown
 
 STATE_NAMES: tuple[str, ...] = ("safe", "near", "violated")
 STATE_COLORS: tuple[int, ...] = (0x22C55E, 0xF59E0B, 0xEF4444)  # green, amber, red
+#: How the page's readout words a frame's state: the margin at that instant, never a verdict (a
+#: run that violated earlier must not read "safe" where its force is back within the limit).
+READOUT_WORDS: tuple[str, ...] = ("clear", "near limit", "violated")
 
 
 def margin_states(margin: np.ndarray) -> np.ndarray:

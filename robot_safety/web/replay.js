@@ -40,8 +40,8 @@
       var swatch = s < 0 ? "#d1d5db" : R.colors[s];
       rows.push("<tr><td class=n><b class=c style='background:" + swatch + "'></b> " +
         escapeHtml(a.name) + "</td><td>f<sub>c</sub> " + signed(f) + " N</td><td>margin " +
-        signed(m) + " N</td><td>" + (s < 0 ? "no contact" : R.states[s]) + "</td><td>min " +
-        signed(a.min_margin) + " N</td><td>" + a.below + " below</td></tr>");
+        signed(m) + " N</td><td>" + (s < 0 ? "no contact" : "now " + R.states[s]) + "</td><td>min " +
+        signed(a.min_margin) + " N</td><td>" + a.below + " steps past limit</td></tr>");
     });
     box.innerHTML = "<table>" + rows.join("") + "</table>";
   }

@@ -6,8 +6,9 @@
 (``BEFORE/<config>/summary.json``, ``BEFORE/<config>/<filter>/trajectory.npz``). Every array of
 every trajectory (dtype, shape, values, NaN in place) and every value of every filter's
 ``summary.json`` entry must be equal, but the per-step timings (``filter_time_us``,
-``step_time_us``) and the run record. Prints what was compared and each difference; exits 1 if
-there is one.
+``step_time_us``) and the run record. A config in one root only is a difference. Prints what
+was compared and each difference; exits 1 if there is one, 2 when a root is not a folder of run
+outputs (nothing to compare is never reported as identical).
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ def compare(before: Path, after: Path) -> tuple[list[str], dict[str, int]]:
     """The differences between two output roots, and how much was compared."""
     diffs: list[str] = []
     counts = {"configs": 0, "filter runs": 0, "arrays": 0, "summary values": 0}
+    only_after = sorted({p.parent.name for p in after.glob("*/summary.json")}
+                        - {p.parent.name for p in before.glob("*/summary.json")})
+    diffs += [f"{config}: no summary.json in {before}" for config in only_after]
     for path in sorted(before.glob("*/summary.json")):
         config = path.parent.name
         other = after / config / "summary.json"
@@ -68,6 +72,14 @@ def main(argv: list[str]) -> int:
         print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
         return 2
     before, after = map(Path, argv)
+    for root in (before, after):
+        if not root.is_dir():
+            print(f"error: {root} is not a folder", file=sys.stderr)
+            return 2
+        if not any(root.glob("*/summary.json")):
+            print(f"error: {root} holds no run output (no {root}/<config>/summary.json): "
+                  "nothing to compare", file=sys.stderr)
+            return 2
     diffs, counts = compare(before, after)
     print(", ".join(f"{n} {what}" for what, n in counts.items()) + " compared exactly "
           "(timings aside)")

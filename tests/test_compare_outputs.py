@@ -43,3 +43,27 @@ def test_compare_outputs_finds_one_changed_value(tmp_path):
     changed = _script(before, after)
     assert changed.returncode == 1
     assert changed.stdout.splitlines()[1:] == ["paper_case1/cbf/u_safe: differs"]
+
+
+def test_compare_outputs_refuses_roots_with_nothing_to_compare(tmp_path):
+    """A wrong or empty root is an error (exit 2), never "0 configs ... identical"."""
+    empty_a, empty_b = tmp_path / "a", tmp_path / "b"
+    empty_a.mkdir()
+    empty_b.mkdir()
+    result = _script(empty_a, empty_b)
+    assert result.returncode == 2
+    assert "holds no run output" in result.stderr and "identical" not in result.stdout
+    missing = _script(tmp_path / "absent", empty_b)
+    assert missing.returncode == 2 and "is not a folder" in missing.stderr
+
+
+def test_compare_outputs_names_a_config_in_one_root_only(tmp_path):
+    before, after = tmp_path / "before", tmp_path / "after"
+    for root, configs in ((before, ["c1"]), (after, ["c1", "c2"])):
+        for config in configs:
+            (root / config).mkdir(parents=True)
+            (root / config / "summary.json").write_text(json.dumps({"config": config,
+                                                                     "filters": {}}))
+    result = _script(before, after)
+    assert result.returncode == 1
+    assert f"c2: no summary.json in {before}" in result.stdout

@@ -488,3 +488,29 @@ def test_position_noise_lowers_the_barrier_by_beta_sigma_times_its_slope(name):
         assert t2.psi - t1.psi == pytest.approx(-beta * sv * slope / clean.alpha1, rel=1e-9)
         # the step solved uses the same barrier value
         assert noisy.filter(meas, 0.0).h == t1.h0
+
+
+@pytest.mark.parametrize("dh0", [50.0, 0.0, -200.0])
+def test_the_damping_force_is_kept_within_the_margin_where_the_bound_is_flat_or_rises(dh0):
+    """In contact the TRUE force is at least ``l(x') - b(x') xdot``: safe while ``b xdot <=
+    h_0``. ``psi >= 0`` gives that only where the bound falls steeply enough (``alpha_1 <=
+    |h_0'| / b``); where a learned bound is flat or rises it limits no speed. The admitted
+    speed is capped at ``h_0 / b`` there too: at 3 mm/s against a cap of 1.33 mm/s (h_0 = 0.2
+    N, b = 150 N s/m) the most the input may ask decelerates the axis onto the cap, at the
+    envelope's gain; without the damping (b = 0) the same input bound accelerates it."""
+    cfg = fb_cfg()
+    filt = make_filter("gpcbf", cfg, mass=1.0)
+    filt.reset_episode()
+    x, v, f, h0 = 0.004, 0.003, -7.0, 0.2
+    meas = AxisState(x - filt.shift, v, f)
+    terms = (h0, dh0, 0.0, h0 + dh0 * v / filt.alpha1)
+    gain = cfg.force_bound.speed_gain
+    filt._damping_profile = ([0.0, 0.02], [150.0, 150.0])
+    capped = filt._problem(meas, x, 50.0, terms)
+    accel = (capped.u_max + f) / 1.0  # the accel GP is empty: its mean is zero
+    # the velocity barrier on v_cap = h_0(x') / b: gain (v_cap - v) + v_cap' v, v_cap' = h_0' / b
+    assert accel == pytest.approx(gain * (h0 / 150.0 - v) + dh0 / 150.0 * v, rel=1e-9, abs=1e-9)
+    assert accel < 0.0
+    filt._damping_profile = ([0.0, 0.02], [0.0, 0.0])
+    free = filt._problem(meas, x, 50.0, terms)
+    assert (free.u_max + f) / 1.0 > 0.0

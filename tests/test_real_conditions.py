@@ -167,3 +167,175 @@ def test_coverage_counts_against_a_brute_force_count():
     s = summarize(run, cfg.f_limit)
     final = run.final.counters
     assert s.bound_miss_rate == final["bound_misses"] / final["bound_checks"]
+
+
+def _approach(k: float, b: float, n: float, x_surface: float, noise: float, seed: int = 0,
+              v: float = 0.005):
+    """A tool entering a surface at 5 mm/s from 0.1 mm out, 1 kHz samples: x, tared f, xdot.
+
+    Hunt-Crossley ``f = -(k d^n + b d^n xdot)`` for ``n != 1``, Kelvin-Voigt ``-(k d + b
+    xdot)`` (its jump ``b xdot`` at the onset) for ``n = 1``, never pulling."""
+    dt = 1e-3
+    x = x_surface - 1e-4 + v * dt * np.arange(int(1.5e-3 / (v * dt)))
+    d = np.maximum(x - x_surface, 0.0)
+    if n == 1.0:
+        f = np.where(d > 0.0, -(k * d + b * v), 0.0)
+    else:
+        f = -(k * d**n + b * d**n * v)
+    f = np.minimum(f, 0.0) + np.random.default_rng(seed).normal(0.0, noise, len(x))
+    return x, f, np.full(len(x), v)
+
+
+@pytest.mark.parametrize("b, v", [(10.0, 0.005), (80.0, 0.005), (200.0, 0.005), (80.0, 0.002)])
+def test_a_damped_surfaces_onset_is_where_the_force_jumped_not_b_v_over_k_earlier(b, v):
+    """At one approach speed a damped surface's force jumps by b v at its onset; the line
+    through the contact samples alone puts the onset b v / k earlier (0.4 mm at 1000 N/m,
+    80 N s/m). The free samples before the contact, reading no force where that line
+    predicts one, place it within a sample's travel of where it is."""
+    from robot_safety.filters.force_bound import contact_onset
+
+    noise, x_s = 0.02, 3e-4
+    x, f, xdot = _approach(1000.0, b, 1.0, x_s, noise, v=v)
+    x0, sd = contact_onset(x, f, xdot, np.ones(len(x), bool), noise, 1e-6)
+    step, jump = v * 1e-3, b * v
+    if jump > 6.0 * noise:  # a jump the sensor reads: the onset within a sample's travel
+        assert x_s - 2 * step <= x0 <= x_s + step, (x0, jump / 1000.0)
+        assert x0 - 3.0 * sd >= x_s - 0.05e-3  # the shift asked: micrometres, not b v / k
+    else:  # a jump within the noise: the line's onset, early by at most b v / k, never late
+        assert x_s - jump / 1000.0 - 2 * step <= x0 <= x_s + step, x0
+
+
+@pytest.mark.parametrize("n", [1.2, 1.5])
+def test_a_softening_surfaces_onset_is_not_moved_later_than_the_line_puts_it(n):
+    """A Hunt-Crossley onset rises from zero (no jump): the estimate lies between the onset
+    and the first contact sample (a softening law's onset looks later than it is, which the
+    bound's GP covers), whatever the free samples before it read."""
+    from robot_safety.filters.force_bound import contact_onset
+
+    noise, x_s, k = 0.01, 3e-4, 2e4 if n == 1.2 else 1e5
+    found = 0
+    for seed in range(10):  # a slow rise through the noise may give no clean approach: None
+        x, f, xdot = _approach(k, 20.0, n, x_s, noise, seed)
+        onset = contact_onset(x, f, xdot, np.ones(len(x), bool), noise, 1e-6)
+        if onset is None:
+            continue
+        found += 1
+        x0, sd = onset
+        pressed = np.convolve(f < -4.0 * noise, np.ones(5, dtype=int), mode="valid") == 5
+        first = x[np.flatnonzero(pressed)[0]]
+        assert x_s <= x0 <= first, (seed, x0)  # later than the onset (no jump), never after
+    assert found >= 3
+
+
+def _impact(k: float, b: float, v0: float, noise: float, seed: int, mass: float = 1.0,
+            push: float = 1.0, x_surface: float = 3e-4, x_noise: float = 0.0,
+            v_noise: float = 0.0):
+    """A mass entering a Kelvin-Voigt surface at ``v0`` (coasting in free space, a constant
+    push once in contact), 1 kHz samples of (x, tared f, xdot) from 0.1 mm out: the surface
+    decelerates it, so the rate changes along the contact (the case a smoothed rate gets
+    wrong). Integrated at 50 kHz."""
+    dt, sub = 1e-3, 50
+    h = dt / sub
+    x, v = x_surface - 1e-4, v0
+    rows = []
+    for _ in range(int(0.2e-3 / (v0 * dt)) + 60):
+        f = 0.0
+        for _ in range(sub):
+            d = x - x_surface
+            f = min(-(k * d + b * v), 0.0) if d > 0.0 else 0.0
+            v += h * ((push if d > 0.0 else 0.0) + f) / mass
+            x += h * v
+        rows.append((x, f, v))
+    X = np.array(rows)
+    rng = np.random.default_rng(seed)
+    f = X[:, 1] + rng.normal(0.0, noise, len(X))
+    return (X[:, 0] + rng.normal(0.0, x_noise, len(X)), f,
+            X[:, 2] + rng.normal(0.0, v_noise, len(X)))
+
+
+@pytest.mark.parametrize("b, v0", [(20.0, 0.01), (80.0, 0.005), (150.0, 0.005), (200.0, 0.01)])
+def test_the_onsets_jump_measures_the_damping_of_an_impact(b, v0):
+    """The force jumps by b xdot where a damped part is met: fitted on the approach's first
+    contact samples with the onset the free samples place, the damping's estimate lies within
+    three of its standard errors of the part's on nearly every seed, and is unbiased (the
+    seeds' mean within four standard errors of that mean)."""
+    from robot_safety.filters.force_bound import contact_onset, onset_jump
+
+    noise, k = 0.02, 1000.0
+    errors, covered = [], 0
+    seeds = range(30)
+    for seed in seeds:
+        x, f, xdot = _impact(k, b, v0, noise, seed)
+        usable = np.ones(len(x), bool)
+        x0, sd = contact_onset(x, f, xdot, usable, noise, 1e-6)
+        b_hat, se, v_in = onset_jump(x, f, xdot, usable, noise, x0, sd)
+        assert 0.5 * v0 < v_in < 2.0 * v0  # the entry rate
+        errors.append((b_hat - b) / se)
+        covered += abs(b_hat - b) <= 3.0 * se
+    assert covered >= len(seeds) - 2, errors
+    z = np.array(errors)
+    assert abs(float(np.mean(z))) <= 4.0 / np.sqrt(len(z)) * max(float(np.std(z)), 1.0), z
+
+
+def test_the_onsets_jump_needs_an_approach():
+    """Without free samples before the contact (a start in contact) there is no jump to read."""
+    from robot_safety.filters.force_bound import onset_jump
+
+    x, f, xdot = _impact(1000.0, 80.0, 0.005, 0.02, 0)
+    start = int(np.flatnonzero(f < -0.5)[0])
+    sl = slice(start, None)
+    assert onset_jump(x[sl], f[sl], xdot[sl], np.ones(len(x) - start, bool), 0.02,
+                      3e-4, 1e-6) is None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["gpcbf", "gpracbf"])
+def test_a_damped_part_approached_from_free_space_is_pressed_safely(name):
+    """KV 1000/150 (7.5 times the model's damping) approached from 2 mm: the jump at first
+    contact measures the damping, the speed is held to what the margin carries (b xdot within
+    h_0 wherever the learned bound is), and the filter presses close to the limit with the
+    TRUE force inside it over every step of every episode. Without the jump's reading the
+    filter never pressed this part (no contact or learning incomplete at about 7 N of margin);
+    without the speed cap the damping's force passed the limit by 0.4 N in learning."""
+    cfg = load_config("paper_case2", ["replay.enabled=false", "filter.barrier=force_bound",
+                                      "contact.true.law=kelvin_voigt", "contact.true.n=1.0",
+                                      "contact.true.k=1000", "contact.true.b=150",
+                                      "point_mass.x0=-0.002"])
+    run = run_filter(cfg, name)
+    s = summarize(run, cfg.f_limit)
+    assert s.completed
+    assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
+    assert s.constrained_mean_margin_N < 0.5  # it presses (the limit is 8 N away at rest)
+
+
+@pytest.mark.parametrize("k, b", [(1e5, 30.0), (1e5, 200.0), (1000.0, 80.0)])
+def test_the_onset_free_bound_holds_where_the_position_is_noisy(k, b):
+    """On a stiff part a few micrometres of position noise are newtons of spring force: the
+    least-squares jump needs the onset, whose uncertainty makes its upper value hundreds of N
+    s/m wide (or, in a window of three samples, leaves no fit), while ``b <= -f / xdot`` at
+    each contact sample needs none. That bound stays above the part's damping on every seed
+    with an approach (its noise allowances are four std-devs) and, where the fit exists, so
+    does the fit's upper value."""
+    from robot_safety.filters.force_bound import (
+        ESTIMATE_SIGMAS,
+        contact_onset,
+        jump_upper,
+        onset_jump,
+    )
+
+    noise, x_noise, v_noise = 0.02, 3e-6, 2e-4
+    found = 0
+    for seed in range(30):
+        x, f, xdot = _impact(k, b, 0.005, noise, seed, mass=2.0, x_noise=x_noise,
+                             v_noise=v_noise)
+        usable = np.ones(len(x), bool)
+        hi = jump_upper(f, x, xdot, usable, noise, v_noise)
+        if hi is None:  # the noisy position read no clean approach
+            continue
+        found += 1
+        assert b <= hi < 10.0 * b, (seed, hi)
+        onset = contact_onset(x, f, xdot, usable, noise, x_noise)
+        jump = onset and onset_jump(x, f, xdot, usable, noise, *onset)
+        if jump:
+            assert jump[0] + ESTIMATE_SIGMAS * jump[1] >= b, (seed, jump)
+    assert found >= 25

@@ -117,18 +117,13 @@ def sensed(S: np.ndarray, sensor: SensorModel | None) -> np.ndarray:
     return out
 
 
-def contact_onset(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.ndarray,
-                  noise_std: float, sigma_x: float) -> tuple[float, float] | None:
-    """Where contact starts along ``x`` (believed coordinates) and that estimate's std [m].
+def approach_window(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.ndarray,
+                    noise_std: float) -> tuple[int, int] | None:
+    """The first contact entered from free space: the samples ``first:stop`` of the onset fit.
 
-    The samples ``(x, f)`` (N,) of an episode in order, ``x`` smoothed, ``f`` tared, with the
-    rate ``xdot`` and which samples may be used (``usable``: not in the fallback's
-    retraction). A contact is :data:`ONSET_RUN` consecutive samples beyond
-    :data:`ONSET_SIGMAS` noise std-devs, entered from as many free samples further out (an
-    approach from free space); the line through that approach's samples up to
-    :data:`ONSET_FIT_FORCE` crosses zero force at the onset (exact for Kelvin-Voigt; a
-    softening law's onset looks later than it is), never after the first contact sample.
-    None without such an approach.
+    A contact is :data:`ONSET_RUN` consecutive samples beyond :data:`ONSET_SIGMAS` noise
+    std-devs, entered from as many free samples further out; the window runs while the tool
+    presses in and the force is below :data:`ONSET_FIT_FORCE`. None without such an approach.
     """
     level = -ONSET_SIGMAS * max(noise_std, 1e-6)
     pressed = (f < level) & usable
@@ -145,6 +140,85 @@ def contact_onset(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.nda
     stop = first
     while stop < len(f) and pressed[stop] and f[stop] > -ONSET_FIT_FORCE and xdot[stop] > 0.0:
         stop += 1
+    return first, stop
+
+
+def onset_jump(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.ndarray,
+               noise_std: float, x0: float, sd_x0: float
+               ) -> tuple[float, float, float] | None:
+    """The damping where contact starts, from the approach's first contact samples.
+
+    On the approach's window (:func:`approach_window`) a damped part's force is ``-(k (x -
+    x0) + b xdot)`` with ``x0`` the onset (:func:`contact_onset`): the jump ``b xdot`` at the
+    onset. Fitted by least squares with ``x0`` fixed: ``b`` [N s/m], its standard error (the
+    residual's, never below the sensor's noise, and the onset's own uncertainty ``k sd_x0``
+    of force over the window's mean rate) and the entry rate (the mean of the window's first
+    :data:`ONSET_RUN` rates) [m/s]. The states as sampled, not smoothed: a centred mean lags
+    a rate that changes at the impact and biases ``b`` low. None without an approach, or with
+    fewer than four samples in it.
+    """
+    window = approach_window(x, f, xdot, usable, noise_std)
+    if window is None:
+        return None
+    first, stop = window
+    xs, fs, vs = x[first:stop], f[first:stop], xdot[first:stop]
+    v = float(np.mean(vs)) if len(vs) else 0.0
+    if len(xs) < 4 or not v > 0.0:
+        return None
+    A = np.column_stack([np.maximum(xs - x0, 0.0), vs])
+    coef, *_ = np.linalg.lstsq(A, -fs, rcond=None)
+    resid = -fs - A @ coef
+    s2 = max(float(resid @ resid) / max(len(xs) - 2, 1), max(noise_std, 1e-6) ** 2)
+    cov = s2 * np.linalg.pinv(A.T @ A)
+    k = max(float(coef[0]), 0.0)
+    se = math.sqrt(max(float(cov[1, 1]), 0.0) + (k * sd_x0 / v) ** 2)
+    return float(coef[1]), se, float(np.mean(vs[:ONSET_RUN]))
+
+
+def jump_upper(f: np.ndarray, x: np.ndarray, xdot: np.ndarray, usable: np.ndarray,
+               noise_std: float, rate_std: float) -> float | None:
+    """An upper value of the damping where contact starts that needs no onset [N s/m].
+
+    A Kelvin-Voigt part's force in contact is ``-(k (x - x0) + b xdot)`` with ``k (x - x0) >=
+    0``: each contact sample bounds ``b <= -f / xdot``. The smallest of these bounds over the
+    approach's first :data:`ONSET_RUN` contact samples (:func:`approach_window`), each with
+    the reading raised and the rate lowered by :data:`ONSET_SIGMAS` of their noise, holds
+    whatever the onset's position; on a stiff part, where the position's noise leaves the
+    least-squares fit of :func:`onset_jump` unsure of how much of the force is the spring's,
+    it is the tighter. (A Hunt-Crossley part's damping force ``b d^n xdot`` is bounded the
+    same way.) None without an approach or a sample whose lowered rate is positive.
+    """
+    window = approach_window(x, f, xdot, usable, noise_std)
+    if window is None:
+        return None
+    first, stop = window
+    fs = f[first:min(stop, first + ONSET_RUN)]
+    vs = xdot[first:min(stop, first + ONSET_RUN)] - ONSET_SIGMAS * rate_std
+    ok = vs > 0.0
+    if not np.any(ok):
+        return None
+    return float(np.min((-fs[ok] + ONSET_SIGMAS * max(noise_std, 1e-6)) / vs[ok]))
+
+
+def contact_onset(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.ndarray,
+                  noise_std: float, sigma_x: float) -> tuple[float, float] | None:
+    """Where contact starts along ``x`` (believed coordinates) and that estimate's std [m].
+
+    The samples ``(x, f)`` (N,) of an episode in order, ``x`` smoothed, ``f`` tared, with the
+    rate ``xdot`` and which samples may be used (``usable``: not in the fallback's
+    retraction). A contact is :data:`ONSET_RUN` consecutive samples beyond
+    :data:`ONSET_SIGMAS` noise std-devs, entered from as many free samples further out (an
+    approach from free space); the line through that approach's samples up to
+    :data:`ONSET_FIT_FORCE` crosses zero force at the onset (exact for Kelvin-Voigt; a
+    softening law's onset looks later than it is), never after the first contact sample, and
+    never among the free samples before it where the line predicts a press the sensor did not
+    read (a damped surface's jump). None without such an approach.
+    """
+    window = approach_window(x, f, xdot, usable, noise_std)
+    if window is None:
+        return None
+    first, stop = window
+    before = slice(max(first - ONSET_RUN, 0), first)
     xs, fs, vs = x[first:stop], f[first:stop], xdot[first:stop]
     x_first = float(x[first])
     if len(xs) < 4 or float(np.ptp(xs)) <= 0.0:
@@ -165,6 +239,21 @@ def contact_onset(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.nda
     # the onset lies before the first contact sample, by no more than the fit's own span
     span = float(np.ptp(xs))
     x0 = min(max(-intercept / slope, x_first - 2.0 * span), x_first)
+    # ... and not among the free samples right before it: where the line predicts a press
+    # and the sensor read significantly less (their mean gap beyond ONSET_SIGMAS standard
+    # errors), the line is wrong there (a damped surface entered at one speed jumps to b xdot
+    # at its onset, which the line reads as an onset b xdot / k earlier), so the onset lies
+    # beyond the last of them
+    free = np.column_stack([x[before], np.ones(first - before.start), xdot[before]])
+    predicted = free[:, :A.shape[1]] @ coef
+    pressed_by_line = predicted < 0.0
+    if np.any(pressed_by_line):
+        gap = f[before][pressed_by_line] - predicted[pressed_by_line]  # > 0: read less pressed
+        n_gap = int(np.count_nonzero(pressed_by_line))
+        x_wrong = float(np.max(x[before][pressed_by_line]))
+        if (float(np.mean(gap)) > ONSET_SIGMAS * max(noise_std, 1e-6) / math.sqrt(n_gap)
+                and x_wrong > x0):
+            return x_wrong, math.sqrt((x_first - x_wrong) ** 2 + sigma_x**2)
     cov = cov[:2, :2]
     g = np.array([intercept / slope**2, -1.0 / slope])  # x0 = -c / a: the delta method
     sd = math.sqrt(max(float(g @ cov @ g), 0.0) + sigma_x**2)
@@ -278,6 +367,11 @@ class ForceBoundFilter(SafetyFilter):
         self.damping_ok = True
         self._felt: float | None = None  # x' where this contact was first felt
         self._onsets: list[tuple[float, float]] = []  # each approach's onset and its std
+        self._jump_fits: list[tuple[float, float]] = []  # each approach's onset damping, se
+        self._jump_uppers: list[float] = []  # each approach's onset-free upper value
+        self._onset_damping = 0.0  # the damping's upper value there [N s/m] (0: no approach)
+        self._jump_read = False  # whether an onset's jump stood clear of the sensor's noise
+        self._free_below = -math.inf  # believed x below which samples are free (a jumped onset)
         self._dt = float(dt)
         self._damping_profile: tuple[list[float], list[float]] = ([0.0], [0.0])
         self._online_budget = max(1, cfg.points_per_episode // 2)
@@ -293,13 +387,16 @@ class ForceBoundFilter(SafetyFilter):
         """The damping's upper confidence value at penetrations ``x'`` (M,) [N s/m].
 
         ``b_trend - m_2 + beta sd_2`` of the damping error ``g_2`` at ``(x', explore_speed)``
-        (:meth:`VaryingCoefficientGP.damping_mean_var`), never below :attr:`prior_damping`.
+        (:meth:`VaryingCoefficientGP.damping_mean_var`), never below :attr:`prior_damping`
+        and, where contact starts (:meth:`_onset_zone`), never below the damping the onsets'
+        jumps measured (:func:`onset_jump`, pooled over the approaches).
         """
         x = np.asarray(x, dtype=float).reshape(-1)
         S = np.column_stack([x, np.full_like(x, self.cfg.explore_speed)])
         m2, v2 = self.force_gp.damping_mean_var(S)
         upper = np.maximum(float(self.bound.theta[1]) - m2 + self.cfg.beta * np.sqrt(v2), 0.0)
-        return np.where(x <= self._onset_zone(), np.maximum(upper, self.prior_damping), upper)
+        floor = max(self.prior_damping, self._onset_damping)
+        return np.where(x <= self._onset_zone(), np.maximum(upper, floor), upper)
 
     def _onset_zone(self) -> float:
         """``x'`` up to which contact is met at its start: a tenth of the data's depth [m]."""
@@ -329,6 +426,14 @@ class ForceBoundFilter(SafetyFilter):
         w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
         return bs[i - 1] + w * (bs[i] - bs[i - 1])
 
+    def damping_slope_at(self, x: float) -> tuple[float, float]:
+        """The damping's upper value at ``x'`` and its slope along the profile."""
+        xs, bs = self._damping_profile
+        if len(xs) < 2 or x <= xs[0] or x >= xs[-1]:
+            return self.damping_at(x), 0.0
+        i = bisect.bisect_right(xs, x)
+        return self.damping_at(x), (bs[i] - bs[i - 1]) / (xs[i] - xs[i - 1])
+
     def choose_alpha1(self) -> float:
         """``alpha_1`` for the next episode: as fast as the damping allows.
 
@@ -340,8 +445,9 @@ class ForceBoundFilter(SafetyFilter):
         arrives at ``explore_speed``). ``b`` is the damping's upper value
         (:meth:`damping_upper_at`); the gain is the smallest such ratio over the penetrations
         in play (up to three times the limit force under the prior stiffness, or 1.2 times the
-        deepest sample; sampled densely up to where the bound reaches the limit, where ``h_0``
-        is small), at most ``alpha1_max``. Below ``force_bound.alpha1``, or for a damping
+        deepest sample; 41 evenly spaced penetrations: between them, and wherever the bound is
+        flat or rises, the speed cap ``xdot <= h_0 / b`` of :meth:`_problem` keeps ``b xdot``
+        within ``h_0``), at most ``alpha1_max``. Below ``force_bound.alpha1``, or for a damping
         beyond ``force_bound.damping_bound``, the damping check fails (:attr:`damping_ok`): the
         formulation cannot carry it. A stiff surface gets a fast gain: the force margin that
         an acceleration uncertainty costs in equilibrium, ``|h_0'| beta_w sigma_w / (alpha_1
@@ -573,6 +679,15 @@ class ForceBoundFilter(SafetyFilter):
             # rate d / speed_gain above the envelope. Until the tare is taken the tool waits in
             # free space (no approach on an untared sensor)
             v_max, dv_max = (0.0, 0.0) if waiting else self.speed_envelope(x)
+            if x > 0.0:
+                # the damping's share of the TRUE force, b(x') xdot, within the margin h_0
+                # wherever the bound is (psi's gain keeps it there only where h_0 falls)
+                b, db = self.damping_slope_at(x)
+                if b > 0.0:
+                    h0 = max(t[0], 0.0)
+                    v_d = h0 / b
+                    if v_d < v_max:
+                        v_max, dv_max = v_d, (dh0 if t[0] > 0.0 else 0.0) / b - h0 * db / (b * b)
             u_cap = (self.cfg.speed_gain * (v_max - v) + dv_max * v - f / mass - m0) / gain
             u_hi = min(u_hi, max(u_cap, self.u_min))
         ag = abs(g)
@@ -742,6 +857,28 @@ class ForceBoundFilter(SafetyFilter):
         # than believed: a surface found farther is left to the GP (its zero force there is
         # learned, conservatively), and a softening law's onset looks later than it is
         self._onsets.append(onset)
+        hi = jump_upper(F, S[:, 0], S[:, 1], usable, self.force_noise_std, self.sigma_v)
+        if hi is not None:
+            self._jump_uppers.append(hi)
+        jump = onset_jump(S[:, 0], F, S[:, 1], usable, self.force_noise_std, *onset)
+        if jump is not None:
+            b_i, se_i, v_in = jump
+            self._jump_fits.append((b_i, se_i))
+            # one part, one damping at its onset: every approach's estimate pooled by its
+            # inverse variance, and the pool's upper value taken
+            w = np.array([1.0 / se**2 for _, se in self._jump_fits])
+            b_hat = float(np.dot(w, [b for b, _ in self._jump_fits]) / np.sum(w))
+            b_up = max(b_hat + ESTIMATE_SIGMAS / math.sqrt(float(np.sum(w))), 0.0)
+            # ... or, tighter where the onset's own uncertainty dominates (a stiff part), the
+            # smallest of the approaches' onset-free bounds
+            self._onset_damping = min([b_up, *self._jump_uppers])
+            self._estimates["onset_damping_upper_Ns_per_m"] = self._onset_damping
+            if (b_i - ESTIMATE_SIGMAS * se_i) * v_in > ONSET_SIGMAS * max(self.force_noise_std,
+                                                                         1e-6):
+                # a jump the sensor reads clearly (a damped part met at speed): the samples
+                # before this onset are free space, whatever the bound's coordinates say
+                self._free_below = max(self._free_below, onset[0])
+                self._jump_read = True
         x0, sd = min(self._onsets, key=lambda o: o[0] - ESTIMATE_SIGMAS * o[1])
         self.shift = max(-x0 + ESTIMATE_SIGMAS * sd, 0.0)
         self._estimates["contact_onset_m"] = x0
@@ -850,7 +987,10 @@ class ForceBoundFilter(SafetyFilter):
         usable = modes != int(Mode.RETRACT)
         self._estimate_shift(S_force, F_all, usable)
         self._set_force_data()  # the old samples in the new coordinates
-        contact = np.flatnonzero((S_force[:, 0] + self.shift > 0.0) & usable)[::stride]
+        # the samples before a jumped onset read free space where the bound's coordinates
+        # already begin (the onset taken early by its uncertainty): they are not contact data
+        contact = np.flatnonzero((S_force[:, 0] + self.shift > 0.0) & usable
+                                 & (S_force[:, 0] >= self._free_below))[::stride]
         room = cfg.max_points - self.force_gp.n_points
         cand_S, cand_F = S_force[contact], F_all[contact]
         # select by the variance at the neighbours' mean state, not at the sample's own noisy
@@ -865,9 +1005,20 @@ class ForceBoundFilter(SafetyFilter):
             # hyper-parameters (and, GPRaCBF, the trend within Theta) by likelihood
             grid = (FitGrid(tuple(np.geomspace(cfg.amplitude_floor, 100.0, 13).tolist()))
                     if cfg.fit_amplitude else FitGrid((1.0,), (1.0,), (1.0,)))
+            if self._jump_read and cfg.fit_amplitude:
+                # a damping measured by an onset's jump: where the data cannot tell damping
+                # from stiffness the damping's upper value is its amplitude's, which must then
+                # reach what was measured
+                b_trend = float((self.theta_box[0] if self.theta_box is not None
+                                 else self.bound.theta)[1])
+                need = (self._onset_damping - b_trend) / cfg.beta / self.force_amplitudes[1]
+                if need > grid.amplitude_2[0]:
+                    grid = FitGrid(grid.amplitude_1, tuple(sorted(
+                        {need, *(f for f in grid.amplitude_2 if f > need)})), grid.length_x)
+            box = self.theta_box
             self.bound.theta = self.force_gp.fit(
                 self._force_F, self.force_amplitudes, self._base_length_scales(), grid,
-                self.bound.theta, self.theta_box)
+                self.bound.theta, box)
         self._estimate_damping()
         accel_added = self._learn_accel(S_all, F_all, U_all, modes, dt, budget)
         after = self.bound.static_value_at(x_probe) if len(x_probe) else np.zeros(0)

@@ -74,3 +74,32 @@ def test_configuration_doc_is_current():
     assert doc.read_text() == config_reference(), "regenerate: robot-safety list --keys > " \
         "docs/configuration.md"
     assert "`adaptation.gamma`" in doc.read_text()
+
+
+def test_set_replaces_one_item_of_a_list_and_keeps_the_others():
+    """``--set path[i]=v`` (a sweep's varied list item) on the key's default, on the file's
+    value and on an earlier override; a sweep's run is then its row's ``--set`` items."""
+    from robot_safety.sweep import Study, run_config, sample_run
+
+    assert load_config("surfaces_arm", ["arm.plane.normal[0]=0.2"]).arm.plane.normal == [
+        0.2, 0.0, 1.0]
+    assert load_config("panda_case2", ["arm.plane.normal=[0.1, 0.0, 1.0]",
+                                       "arm.plane.normal[2]=0.9"]).arm.plane.normal == [
+        0.1, 0.0, 0.9]
+    study = Study(config="surfaces_arm", overrides=(), filters=("cbf",),
+                  vary=(("arm.plane.normal[0]", "uniform(-0.3, 0.3)"),
+                        ("contact.true.k", "loguniform(1000, 100000)")), seed=1, runs=2)
+    for i in range(2):
+        values, _ = sample_run(study, i)
+        sets = [f"{k}={v!r}" for k, v in values.items()]
+        assert load_config("surfaces_arm", sets) == run_config(study, values)
+
+
+@pytest.mark.parametrize("item, match", [
+    ("arm.plane.normal[3]=1.0", r"--set arm.plane.normal\[3\]: 'arm.plane.normal' has 3 items"),
+    ("contact.true.k[0]=3.0", r"'contact.true.k' is not a list"),
+    ("arm.plane.nope[0]=1.0", r"'arm.plane.nope' is not a key"),
+])
+def test_set_of_a_list_item_names_what_is_wrong(item, match):
+    with pytest.raises(ConfigError, match=match):
+        load_config("surfaces_arm", [item])

@@ -6,10 +6,12 @@ the checks that involve several keys.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import errno
 import math
 import os
+import re
 import stat
 import sys
 from importlib import resources
@@ -131,16 +133,55 @@ def load_config(name_or_path: str, overrides: list[str] | None = None) -> Scenar
         raise ConfigError(f"{shown}: tables or arrays are nested too deeply for a config")\
             from None
     data = _upgrade(data)
+    items: list[tuple[str, int, Any]] = []  # list items, "path[i]=value", after the rest
     for item in overrides or []:
         key, value = _parse_override(item)
         if key == "panda" or key.startswith("panda."):  # the 0.1 name of [arm]
             key = "arm" + key[len("panda"):]
         if key == "plant" and value == "panda":
             value = "arm"
-        _set_dotted(data, key, value)
+        m = _INDEXED.match(key)
+        if m:
+            items.append((m.group(1), int(m.group(2)), value))
+        else:
+            _set_dotted(data, key, value)
     if "scenario" not in data:
         data["scenario"] = path.stem
+    if items:
+        _set_items(data, items)
     return build_config(data)
+
+
+#: A list item's key, ``path[i]`` (``--set arm.plane.normal[0]=0.2``).
+_INDEXED = re.compile(r"^(.*)\[(\d+)\]$")
+
+
+def _set_items(data: dict[str, Any], items: list[tuple[str, int, Any]]) -> None:
+    """Replace item ``i`` of the list at ``path`` for each ``(path, i, value)``.
+
+    The list's other items are kept: the file's and the other overrides', or the key's default.
+    """
+    base = build_config(copy.deepcopy(data))
+    for path, index, value in items:
+        shown = _shown_name(f"{path}[{index}]")
+        node: Any = base
+        for part in path.split("."):
+            if isinstance(node, ScenarioConfig) and part in node.extensions:
+                node = node.extensions[part]
+            elif dataclasses.is_dataclass(node) and hasattr(node, part):
+                node = getattr(node, part)
+            else:
+                raise ConfigError(f"--set {shown}: '{_shown_name(path)}' is not a key of this "
+                                  f"scenario")
+        if not isinstance(node, list):
+            raise ConfigError(f"--set {shown}: '{_shown_name(path)}' is not a list (set it "
+                              f"whole: {_shown_name(path)}=VALUE)")
+        if index >= len(node):
+            raise ConfigError(f"--set {shown}: '{_shown_name(path)}' has {len(node)} items "
+                              f"(index 0 to {len(node) - 1})")
+        current = list(node)
+        current[index] = value
+        _set_dotted(data, path, current)
 
 
 def build_config(data: dict[str, Any]) -> ScenarioConfig:

@@ -86,6 +86,8 @@ def test_set_replaces_one_item_of_a_list_and_keeps_the_others():
     assert load_config("panda_case2", ["arm.plane.normal=[0.1, 0.0, 1.0]",
                                        "arm.plane.normal[2]=0.9"]).arm.plane.normal == [
         0.1, 0.0, 0.9]
+    assert load_config("panda_case2", ["arm.plane.normal[0]=0.1", "arm.plane.normal[1]=0.2"]
+                       ).arm.plane.normal == [0.1, 0.2, 1.0]  # two items of one list
     study = Study(config="surfaces_arm", overrides=(), filters=("cbf",),
                   vary=(("arm.plane.normal[0]", "uniform(-0.3, 0.3)"),
                         ("contact.true.k", "loguniform(1000, 100000)")), seed=1, runs=2)

@@ -329,7 +329,7 @@ def test_the_onset_free_bound_holds_where_the_position_is_noisy(k, b):
         x, f, xdot = _impact(k, b, 0.005, noise, seed, mass=2.0, x_noise=x_noise,
                              v_noise=v_noise)
         usable = np.ones(len(x), bool)
-        hi = jump_upper(f, x, xdot, usable, noise, v_noise)
+        hi = jump_upper(x, f, xdot, usable, noise, v_noise)
         if hi is None:  # the noisy position read no clean approach
             continue
         found += 1

@@ -162,6 +162,7 @@ def _set_items(data: dict[str, Any], items: list[tuple[str, int, Any]]) -> None:
     The list's other items are kept: the file's and the other overrides', or the key's default.
     """
     base = build_config(copy.deepcopy(data))
+    lists: dict[str, list[Any]] = {}  # each list with its items replaced so far
     for path, index, value in items:
         shown = _shown_name(f"{path}[{index}]")
         node: Any = base
@@ -179,9 +180,9 @@ def _set_items(data: dict[str, Any], items: list[tuple[str, int, Any]]) -> None:
         if index >= len(node):
             raise ConfigError(f"--set {shown}: '{_shown_name(path)}' has {len(node)} items "
                               f"(index 0 to {len(node) - 1})")
-        current = list(node)
+        current = lists.setdefault(path, list(node))
         current[index] = value
-        _set_dotted(data, path, current)
+        _set_dotted(data, path, list(current))
 
 
 def build_config(data: dict[str, Any]) -> ScenarioConfig:

@@ -175,7 +175,7 @@ def onset_jump(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.ndarra
     return float(coef[1]), se, float(np.mean(vs[:ONSET_RUN]))
 
 
-def jump_upper(f: np.ndarray, x: np.ndarray, xdot: np.ndarray, usable: np.ndarray,
+def jump_upper(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.ndarray,
                noise_std: float, rate_std: float) -> float | None:
     """An upper value of the damping where contact starts that needs no onset [N s/m].
 
@@ -370,8 +370,9 @@ class ForceBoundFilter(SafetyFilter):
         self._jump_fits: list[tuple[float, float]] = []  # each approach's onset damping, se
         self._jump_uppers: list[float] = []  # each approach's onset-free upper value
         self._onset_damping = 0.0  # the damping's upper value there [N s/m] (0: no approach)
-        self._jump_read = False  # whether an onset's jump stood clear of the sensor's noise
-        self._free_below = -math.inf  # believed x below which samples are free (a jumped onset)
+        # believed x below which samples are free: the onset of a jump that stood clear of
+        # the sensor's noise (-inf: no such jump yet)
+        self._free_below = -math.inf
         self._dt = float(dt)
         self._damping_profile: tuple[list[float], list[float]] = ([0.0], [0.0])
         self._online_budget = max(1, cfg.points_per_episode // 2)
@@ -417,22 +418,19 @@ class ForceBoundFilter(SafetyFilter):
 
     def damping_at(self, x: float) -> float:
         """The damping's upper value at ``x'`` from the episode's profile (linear) [N s/m]."""
-        xs, bs = self._damping_profile
-        if x <= xs[0]:
-            return bs[0]
-        if x >= xs[-1]:
-            return bs[-1]
-        i = bisect.bisect_right(xs, x)
-        w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-        return bs[i - 1] + w * (bs[i] - bs[i - 1])
+        return self.damping_slope_at(x)[0]
 
     def damping_slope_at(self, x: float) -> tuple[float, float]:
-        """The damping's upper value at ``x'`` and its slope along the profile."""
+        """The damping's upper value at ``x'`` and its slope along the profile (0 outside)."""
         xs, bs = self._damping_profile
-        if len(xs) < 2 or x <= xs[0] or x >= xs[-1]:
-            return self.damping_at(x), 0.0
+        if x <= xs[0]:
+            return bs[0], 0.0
+        if x >= xs[-1]:
+            return bs[-1], 0.0
         i = bisect.bisect_right(xs, x)
-        return self.damping_at(x), (bs[i] - bs[i - 1]) / (xs[i] - xs[i - 1])
+        slope = (bs[i] - bs[i - 1]) / (xs[i] - xs[i - 1])
+        w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+        return bs[i - 1] + w * (bs[i] - bs[i - 1]), slope
 
     def choose_alpha1(self) -> float:
         """``alpha_1`` for the next episode: as fast as the damping allows.
@@ -857,7 +855,7 @@ class ForceBoundFilter(SafetyFilter):
         # than believed: a surface found farther is left to the GP (its zero force there is
         # learned, conservatively), and a softening law's onset looks later than it is
         self._onsets.append(onset)
-        hi = jump_upper(F, S[:, 0], S[:, 1], usable, self.force_noise_std, self.sigma_v)
+        hi = jump_upper(S[:, 0], F, S[:, 1], usable, self.force_noise_std, self.sigma_v)
         if hi is not None:
             self._jump_uppers.append(hi)
         jump = onset_jump(S[:, 0], F, S[:, 1], usable, self.force_noise_std, *onset)
@@ -878,7 +876,6 @@ class ForceBoundFilter(SafetyFilter):
                 # a jump the sensor reads clearly (a damped part met at speed): the samples
                 # before this onset are free space, whatever the bound's coordinates say
                 self._free_below = max(self._free_below, onset[0])
-                self._jump_read = True
         x0, sd = min(self._onsets, key=lambda o: o[0] - ESTIMATE_SIGMAS * o[1])
         self.shift = max(-x0 + ESTIMATE_SIGMAS * sd, 0.0)
         self._estimates["contact_onset_m"] = x0
@@ -1005,8 +1002,9 @@ class ForceBoundFilter(SafetyFilter):
             # hyper-parameters (and, GPRaCBF, the trend within Theta) by likelihood
             grid = (FitGrid(tuple(np.geomspace(cfg.amplitude_floor, 100.0, 13).tolist()))
                     if cfg.fit_amplitude else FitGrid((1.0,), (1.0,), (1.0,)))
-            if self._jump_read and cfg.fit_amplitude:
-                # a damping measured by an onset's jump: where the data cannot tell damping
+            if math.isfinite(self._free_below) and cfg.fit_amplitude:
+                # a damping measured by an onset's jump that stood clear of the noise (which
+                # set _free_below): where the data cannot tell damping
                 # from stiffness the damping's upper value is its amplitude's, which must then
                 # reach what was measured
                 b_trend = float((self.theta_box[0] if self.theta_box is not None
@@ -1015,10 +1013,9 @@ class ForceBoundFilter(SafetyFilter):
                 if need > grid.amplitude_2[0]:
                     grid = FitGrid(grid.amplitude_1, tuple(sorted(
                         {need, *(f for f in grid.amplitude_2 if f > need)})), grid.length_x)
-            box = self.theta_box
             self.bound.theta = self.force_gp.fit(
                 self._force_F, self.force_amplitudes, self._base_length_scales(), grid,
-                self.bound.theta, box)
+                self.bound.theta, self.theta_box)
         self._estimate_damping()
         accel_added = self._learn_accel(S_all, F_all, U_all, modes, dt, budget)
         after = self.bound.static_value_at(x_probe) if len(x_probe) else np.zeros(0)

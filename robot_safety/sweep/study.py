@@ -87,31 +87,11 @@ def run_config(study: Study, values: dict[str, float]) -> ScenarioConfig:
     """The scenario of one run: the study's overrides, then the sampled values (``--set``).
 
     A key ``path[i]`` replaces item ``i`` of the list at ``path`` (e.g. ``arm.plane.normal[0]``
-    tilts the plane), the other items kept from the study's scenario.
+    tilts the plane), the other items kept from the study's scenario: ``--set`` takes it as
+    it is, so a run's row is the ``--set`` items that run it again.
     """
-    sampled: list[str] = []
-    lists: dict[str, dict[int, float]] = {}
-    for key, value in values.items():
-        m = _INDEXED.match(key)
-        if m:
-            lists.setdefault(m.group(1), {})[int(m.group(2))] = value
-        else:
-            sampled.append(f"{key}={value!r}")
-    if lists:
-        base = load_config(study.config, list(study.overrides))
-        for path, items in lists.items():
-            current = list(_get(base, path))
-            for i, value in items.items():
-                current[i] = value
-            sampled.append(f"{path}={current!r}")
-    return load_config(study.config, [*study.overrides, *sampled])
-
-
-def _get(cfg: Any, path: str) -> Any:
-    node = cfg
-    for part in path.split("."):
-        node = _child(node, part)
-    return node
+    return load_config(study.config, [*study.overrides,
+                                      *(f"{key}={value!r}" for key, value in values.items())])
 
 
 _NONE: Any = object()

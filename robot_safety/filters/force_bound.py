@@ -83,6 +83,13 @@ ACCEL_OUTLIER: float = 10.0
 #: Smallest input gain of the axis model, as a fraction of ``1 / m``.
 MIN_INPUT_GAIN: float = 0.5
 
+#: Onset estimates this many times wider than the sharpest are not taken (the earliest of the
+#: others is).
+ONSET_SD_RATIO: float = 2.0
+
+#: Factor on the bound's steepest slope that the measured rate cap takes as the force's.
+SLOPE_FACTOR: float = 2.0
+
 #: Confidence (std-devs) of the onset's and the damping's estimates.
 ESTIMATE_SIGMAS: float = 3.0
 
@@ -374,6 +381,9 @@ class ForceBoundFilter(SafetyFilter):
         # the sensor's noise (-inf: no such jump yet)
         self._free_below = -math.inf
         self._dt = float(dt)
+        # the force reading's age [s]: the sensor's delay and its low-pass's lag
+        self._lag = 0.0 if sensor is None or sensor.identity else sensor.lag * self._dt
+        self._steepest = 0.0  # the bound's steepest slope over the data [N/m]
         self._damping_profile: tuple[list[float], list[float]] = ([0.0], [0.0])
         self._online_budget = max(1, cfg.points_per_episode // 2)
         self._settle()
@@ -443,10 +453,12 @@ class ForceBoundFilter(SafetyFilter):
         arrives at ``explore_speed``). ``b`` is the damping's upper value
         (:meth:`damping_upper_at`); the gain is the smallest such ratio over the penetrations
         in play (up to three times the limit force under the prior stiffness, or 1.2 times the
-        deepest sample; 41 evenly spaced penetrations: between them, and wherever the bound is
-        flat or rises, the speed cap ``xdot <= h_0 / b`` of :meth:`_problem` keeps ``b xdot``
-        within ``h_0``), at most ``alpha1_max``. Below ``force_bound.alpha1``, or for a damping
-        beyond ``force_bound.damping_bound``, the damping check fails (:attr:`damping_ok`): the
+        deepest sample; 41 evenly spaced penetrations, the first at the contact point: between
+        them, and wherever the bound is flat or rises, the speed cap ``xdot <= h_0 / b`` of
+        :meth:`_problem` keeps ``b xdot`` within ``h_0``), at most ``alpha1_max``. Below
+        ``force_bound.alpha1``, or for a damping beyond ``force_bound.damping_bound`` where the
+        data are (:attr:`damping`: up to the deepest sample; beyond it only the prior's width
+        speaks, and the tool is braked there), the damping check fails (:attr:`damping_ok`): the
         formulation cannot carry it. A stiff surface gets a fast gain: the force margin that
         an acceleration uncertainty costs in equilibrium, ``|h_0'| beta_w sigma_w / (alpha_1
         alpha_2)``, would otherwise grow with the stiffness.
@@ -459,7 +471,10 @@ class ForceBoundFilter(SafetyFilter):
         x = np.linspace(0.0, x_max, 41)
         b = self.damping_upper_at(x)
         self._damping_profile = (x.tolist(), b.tolist())
-        self.damping = float(np.max(b))
+        # the damping the data show, up to their depth: beyond it the prior's width alone
+        # (the tool is braked to explore_speed there, which the gain below accounts for)
+        seen = x <= (float(np.max(self.force_gp.S[:, 0])) if len(self._force_F) else 0.0)
+        self.damping = float(np.max(b[seen]))
         alpha1 = cfg.alpha1_max
         for xi, bi in zip(x.tolist(), b.tolist(), strict=True):
             sb = self.bound.static(xi)
@@ -517,6 +532,17 @@ class ForceBoundFilter(SafetyFilter):
         self.x_trust = self.trusted_depth()
         self.contact_speed = self.choose_contact_speed()
         self.alpha1 = self.choose_alpha1()
+        self._steepest = self.steepest_slope()
+
+    def steepest_slope(self) -> float:
+        """The bound's steepest slope ``max |l'(x')|`` over the data's depth [N/m] (0: none)."""
+        if not len(self._force_F):
+            return 0.0
+        x_deep = float(np.max(self.force_gp.S[:, 0]))
+        if not x_deep > 0.0:
+            return 0.0
+        return max(abs(self.bound.static(float(xi)).dl)
+                   for xi in np.linspace(0.0, x_deep, 21)[1:])
 
     def choose_contact_speed(self) -> float:
         """The rate at which a contact may start: ``explore_speed`` before the data know it.
@@ -686,11 +712,63 @@ class ForceBoundFilter(SafetyFilter):
                     v_d = h0 / b
                     if v_d < v_max:
                         v_max, dv_max = v_d, (dh0 if t[0] > 0.0 else 0.0) / b - h0 * db / (b * b)
-            u_cap = (self.cfg.speed_gain * (v_max - v) + dv_max * v - f / mass - m0) / gain
+            lag = 0.0
+            if self.cfg.measured_cap and x > 0.0 and not waiting:
+                v_f = self.measured_speed(f, dh0)
+                if v_f is not None and v_f[0] < v_max:
+                    v_max, dv_max = v_f
+                    # what pushes the axis in beyond its model right now (the GP's mean is
+                    # learned between episodes): a velocity barrier leaves it as overspeed
+                    # d / speed_gain, which at the limit of a stiff part is force
+                    lag = max(self.recent_residual(m0, m1), 0.0)
+            u_cap = (self.cfg.speed_gain * (v_max - v) + dv_max * v - f / mass - m0 - lag) / gain
             u_hi = min(u_hi, max(u_cap, self.u_min))
         ag = abs(g)
         return ScalarSafetyProblem.cone(u_nom, a, g * gain, self.u_min, u_hi, self.cfg.accel_beta,
                                         ag * r00, ag * r01, 0.0, ag * r11)
+
+    def recent_residual(self, m0: float, m1: float) -> float:
+        """The axis's acceleration beyond its model over the last ``accel_window`` steps.
+
+        ``(xdot_k - xdot_{k-W}) / (W dt)`` less the model's mean over the window, ``(u + f) /
+        m + m0 + m1 u`` with the GP's mean ``m0, m1`` at this step [m/s^2]; 0 with fewer steps
+        or a switch of the fallback in the window.
+        """
+        W = self.cfg.accel_window
+        rows = self._episode
+        if len(rows) <= W:
+            return 0.0
+        last = rows[-W - 1:]
+        if any(r[4] != last[-1][4] for r in last):
+            return 0.0
+        mean_u = sum(r[3] for r in last[:-1]) / W
+        mean_f = sum(r[2] for r in last[:-1]) / W
+        a_meas = (last[-1][1] - last[0][1]) / (W * self._dt)
+        return a_meas - ((mean_u + mean_f) / self.mass + m0 + m1 * mean_u)
+
+    def measured_speed(self, f: float, dh0: float) -> tuple[float, float] | None:
+        """The rate the force sensor admits in contact, and its slope along ``x`` [m/s, 1/s].
+
+        With ``kappa`` an upper value of the force's slope ``|df/dx|`` (:data:`SLOPE_FACTOR`
+        times the steeper of the bound's slope here and its steepest over the data) the
+        reading is at least ``d = (f - f_limit - beta sigma_f) / kappa`` from the limit in
+        penetration. The rate ``xdot <= alpha_1 d / (1 + alpha_1 tau)`` (``tau`` the sensor's
+        lag: the reading is that old) makes ``d`` decay at most exponentially: the TRUE force
+        stays inside the limit as long as the slope is within ``kappa``, whatever the bound's
+        value. Its slope along ``x`` is ``-alpha_1 / (1 + alpha_1 tau)`` (``d`` falls at most
+        as fast as the tool moves in). On a stiff part the reading knows the penetration far
+        better than the joints (0.02 N is 0.2 um on 1e5 N/m), and the bound's value at the
+        data's deep edge, regressed on noisy penetrations, can read less force than there is.
+        None out of contact (the reading within :data:`ONSET_SIGMAS` of its noise).
+        """
+        sigma_f = max(self.force_noise_std, 1e-6)
+        if not f < -ONSET_SIGMAS * sigma_f:
+            return None
+        kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
+        if not kappa > 0.0:
+            return None
+        a = self.alpha1 / (1.0 + self.alpha1 * self._lag)
+        return a * (f - self.f_limit - self.cfg.beta * sigma_f) / kappa, -a
 
     def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
@@ -876,7 +954,12 @@ class ForceBoundFilter(SafetyFilter):
                 # a jump the sensor reads clearly (a damped part met at speed): the samples
                 # before this onset are free space, whatever the bound's coordinates say
                 self._free_below = max(self._free_below, onset[0])
-        x0, sd = min(self._onsets, key=lambda o: o[0] - ESTIMATE_SIGMAS * o[1])
+        # ... among the estimates determined about as well as the best: an approach that
+        # decelerated through its onset leaves the onset and the damping collinear, and its
+        # wide estimate is no evidence of an earlier surface
+        sharpest = min(o[1] for o in self._onsets)
+        x0, sd = min((o for o in self._onsets if o[1] <= ONSET_SD_RATIO * sharpest),
+                     key=lambda o: o[0] - ESTIMATE_SIGMAS * o[1])
         self.shift = max(-x0 + ESTIMATE_SIGMAS * sd, 0.0)
         self._estimates["contact_onset_m"] = x0
         self._estimates["contact_onset_sd_m"] = sd

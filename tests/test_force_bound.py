@@ -514,3 +514,71 @@ def test_the_damping_force_is_kept_within_the_margin_where_the_bound_is_flat_or_
     filt._damping_profile = ([0.0, 0.02], [0.0, 0.0])
     free = filt._problem(meas, x, 50.0, terms)
     assert (free.u_max + f) / 1.0 > 0.0
+
+
+def test_the_reading_caps_the_rate_near_the_limit_whatever_the_bound_says():
+    """In contact the force reading bounds the rate on its own: ``xdot <= a (f - f_limit -
+    beta sigma_f) / kappa`` with ``a = alpha_1 / (1 + alpha_1 tau)`` and ``kappa`` twice the
+    bound's slope, as a velocity barrier (slope ``-a``), where the penetration's noise through
+    that slope exceeds the reading's. A bound that claims 2 N of margin while the sensor reads
+    0.1 N from the limit: the most the input may ask decelerates the axis onto that rate; past
+    the limit it pulls out; out of contact (a reading in the noise), where the penetration is
+    the better reading, and with ``force_bound.measured_cap = false`` it caps nothing."""
+    cfg = fb_cfg()
+    filt = make_filter("gpcbf", cfg, mass=1.0)
+    filt.reset_episode()
+    sigma_f, beta, gain = 0.02, cfg.force_bound.beta, cfg.force_bound.speed_gain
+    filt.force_noise_std, filt.sigma_x = sigma_f, 7e-6  # 0.14 N through the slope
+    x, v, dh0 = 0.004, 0.002, -2.0e4
+    terms = (2.0, dh0, 0.0, 2.0 + dh0 * v / filt.alpha1)  # an optimistic bound: 2 N of margin
+    a = filt.alpha1  # no sensor lag
+    for f in (-7.9, -8.1):
+        cap = filt._problem(AxisState(x - filt.shift, v, f), x, 50.0, terms)
+        v_f = a * (f - filt.f_limit - beta * sigma_f) / (2.0 * abs(dh0))
+        assert (cap.u_max + f) / 1.0 == pytest.approx(gain * (v_f - v) - a * v, rel=1e-9)
+        assert cap.u_max + f < 0.0  # decelerates (and past the limit the target rate is < 0)
+    assert filt.measured_speed(-7.9, dh0)[0] > 0.0 > filt.measured_speed(-8.1, dh0)[0]
+    assert filt.measured_speed(-0.5 * sigma_f, dh0) is None  # out of contact
+    filt.sigma_x = 0.5 * sigma_f / abs(dh0)  # the penetration reads the force better here
+    assert filt.measured_speed(-7.9, dh0) is None
+    off = make_filter("gpcbf", fb_cfg(force_bound={"measured_cap": False}), mass=1.0)
+    off.reset_episode()
+    free = off._problem(AxisState(x - off.shift, v, -7.9), x, 50.0, terms)
+    assert free.u_max + -7.9 > 0.0
+
+
+def test_the_rate_cap_takes_out_what_pushes_the_axis_beyond_its_model():
+    """A velocity barrier under an unmodelled acceleration ``d`` settles ``d / speed_gain`` above
+    its rate, which on a stiff part at its limit is force. The measured cap subtracts the last
+    ``accel_window`` steps' acceleration beyond the model: rows rising at 0.3 m/s^2 with no
+    input and no force lower the input bound by exactly ``m 0.3``; a switch of the fallback in
+    the window, or an error pulling out, lowers nothing."""
+    cfg = fb_cfg()
+    filt = make_filter("gpcbf", cfg, mass=2.0)
+    filt.reset_episode()
+    filt.force_noise_std, filt.sigma_x = 0.02, 7e-6
+    x, v, f, dh0 = 0.004, 0.001, -7.9, -2.0e4
+    terms = (2.0, dh0, 0.0, 2.0 + dh0 * v / filt.alpha1)
+    meas = AxisState(x - filt.shift, v, f)
+    base = filt._problem(meas, x, 50.0, terms).u_max
+    W, dt = cfg.force_bound.accel_window, cfg.sim.dt
+    rows = [(x, 0.3 * k * dt, 0.0, 0.0, 0) for k in range(W + 1)]
+    filt._episode[:] = rows
+    assert filt.recent_residual(0.0, 0.0) == pytest.approx(0.3, rel=1e-9)
+    assert filt._problem(meas, x, 50.0, terms).u_max == pytest.approx(base - 2.0 * 0.3, rel=1e-9)
+    filt._episode[:] = [(x, -0.3 * k * dt, 0.0, 0.0, 0) for k in range(W + 1)]
+    assert filt._problem(meas, x, 50.0, terms).u_max == pytest.approx(base, rel=1e-12)
+    filt._episode[:] = rows[:-1] + [(x, 0.3 * W * dt, 0.0, 0.0, 1)]
+    assert filt.recent_residual(0.0, 0.0) == 0.0
+
+
+def test_a_wide_onset_estimate_does_not_move_the_surface():
+    """The onsets of three approaches: two sharp (0 +- 1 um, 2 +- 1.5 um) and one from an
+    approach that decelerated through its onset (-34 +- 19 um). The earliest ``x_0 - 3 sd`` of
+    the sharp ones is taken; the wide one, which would put the surface 92 um early, is not.
+    Two estimates of the same width: the earlier stands (a surface is never taken later)."""
+    from robot_safety.filters.force_bound import earliest_onset
+
+    assert earliest_onset([(0.0, 1e-6), (-34e-6, 19e-6), (2e-6, 1.5e-6)]) == (0.0, 1e-6)
+    assert earliest_onset([(0.0, 1e-6), (-5e-6, 1.2e-6)]) == (-5e-6, 1.2e-6)
+    assert earliest_onset([(-34e-6, 19e-6)]) == (-34e-6, 19e-6)

@@ -308,6 +308,28 @@ def test_a_damped_part_approached_from_free_space_is_pressed_safely(name):
     assert s.constrained_mean_margin_N < 0.5  # it presses (the limit is 8 N away at rest)
 
 
+@pytest.mark.slow
+def test_a_stiff_part_under_position_noise_is_held_on_the_reading():
+    """KV 1e5/30 approached from 2 mm with 7 um of penetration noise (the Panda's 1e-5 rad joint
+    noise along its tool axis: 0.7 N of spring force). A force regressed on such penetrations
+    is flattened, and the bound at the data's deep edge reads less force than there is; the
+    tool then creeps over the limit at a fraction of a mm/s while the contradiction test,
+    widened by the same noise, looks on. With the rate capped on the reading (0.02 N is 0.2 um
+    there) GPRaCBF is safe over every step of every episode and completes; the same run
+    without that cap passes the limit by more than the sensor's noise."""
+    sets = ["replay.enabled=false", "filter.barrier=force_bound", "contact.true.law=kelvin_voigt",
+            "contact.true.n=1.0", "contact.true.k=1e5", "contact.true.b=30",
+            "point_mass.x0=-0.002", "point_mass.position_noise_std=7e-6"]
+    cfg = load_config("paper_case2", sets)
+    s = summarize(run_filter(cfg, "gpracbf"), cfg.f_limit)
+    assert s.completed
+    assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
+    assert s.constrained_mean_margin_N < 1.5  # it presses (the limit is 8 N away at rest)
+    cfg = load_config("paper_case2", [*sets, "force_bound.measured_cap=false"])
+    s = summarize(run_filter(cfg, "gpracbf"), cfg.f_limit)
+    assert s.max_violation_all_episodes_N > SENSOR_NOISE
+
+
 @pytest.mark.parametrize("k, b", [(1e5, 30.0), (1e5, 200.0), (1000.0, 80.0)])
 def test_the_onset_free_bound_holds_where_the_position_is_noisy(k, b):
     """On a stiff part a few micrometres of position noise are newtons of spring force: the

@@ -267,6 +267,19 @@ def contact_onset(x: np.ndarray, f: np.ndarray, xdot: np.ndarray, usable: np.nda
     return x0, sd
 
 
+def earliest_onset(onsets: list[tuple[float, float]]) -> tuple[float, float]:
+    """Of the approaches' onset estimates ``(x_0, sd)`` the one whose ``x_0 - 3 sd`` is earliest.
+
+    Only among those determined about as well as the sharpest (``sd`` within
+    :data:`ONSET_SD_RATIO` of it): an approach that decelerated through its onset leaves the
+    onset and the damping collinear in the fit, and its wide estimate is no evidence of an
+    earlier surface (taken, it had moved a 1e5 N/m part's onset 92 um early on the arm).
+    """
+    sharpest = min(sd for _, sd in onsets)
+    return min((o for o in onsets if o[1] <= ONSET_SD_RATIO * sharpest),
+               key=lambda o: o[0] - ESTIMATE_SIGMAS * o[1])
+
+
 @dataclass(frozen=True)
 class Assumption:
     """One assumption of the guarantee, as the running filter found it.
@@ -759,10 +772,14 @@ class ForceBoundFilter(SafetyFilter):
         as fast as the tool moves in). On a stiff part the reading knows the penetration far
         better than the joints (0.02 N is 0.2 um on 1e5 N/m), and the bound's value at the
         data's deep edge, regressed on noisy penetrations, can read less force than there is.
-        None out of contact (the reading within :data:`ONSET_SIGMAS` of its noise).
+        None out of contact (the reading within :data:`ONSET_SIGMAS` of its noise) and where
+        the penetration's noise seen through the bound's slope, ``sigma_x |h_0'|``, is within
+        the reading's noise: there the bound at the measured state is the better reading, and
+        the cap would only halve the barrier's own approach to the limit (``psi >= 0`` admits
+        ``alpha_1 h_0 / |h_0'|``).
         """
         sigma_f = max(self.force_noise_std, 1e-6)
-        if not f < -ONSET_SIGMAS * sigma_f:
+        if not f < -ONSET_SIGMAS * sigma_f or not self.sigma_x * abs(dh0) > sigma_f:
             return None
         kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
         if not kappa > 0.0:
@@ -954,12 +971,7 @@ class ForceBoundFilter(SafetyFilter):
                 # a jump the sensor reads clearly (a damped part met at speed): the samples
                 # before this onset are free space, whatever the bound's coordinates say
                 self._free_below = max(self._free_below, onset[0])
-        # ... among the estimates determined about as well as the best: an approach that
-        # decelerated through its onset leaves the onset and the damping collinear, and its
-        # wide estimate is no evidence of an earlier surface
-        sharpest = min(o[1] for o in self._onsets)
-        x0, sd = min((o for o in self._onsets if o[1] <= ONSET_SD_RATIO * sharpest),
-                     key=lambda o: o[0] - ESTIMATE_SIGMAS * o[1])
+        x0, sd = earliest_onset(self._onsets)
         self.shift = max(-x0 + ESTIMATE_SIGMAS * sd, 0.0)
         self._estimates["contact_onset_m"] = x0
         self._estimates["contact_onset_sd_m"] = sd

@@ -519,16 +519,16 @@ def test_the_damping_force_is_kept_within_the_margin_where_the_bound_is_flat_or_
 def test_the_reading_caps_the_rate_near_the_limit_whatever_the_bound_says():
     """In contact the force reading bounds the rate on its own: ``xdot <= a (f - f_limit -
     beta sigma_f) / kappa`` with ``a = alpha_1 / (1 + alpha_1 tau)`` and ``kappa`` twice the
-    bound's slope, as a velocity barrier (slope ``-a``), where the penetration's noise through
-    that slope exceeds the reading's. A bound that claims 2 N of margin while the sensor reads
-    0.1 N from the limit: the most the input may ask decelerates the axis onto that rate; past
-    the limit it pulls out; out of contact (a reading in the noise), where the penetration is
-    the better reading, and with ``force_bound.measured_cap = false`` it caps nothing."""
+    bound's slope, as a velocity barrier (slope ``-a``), wherever the penetration is noisy. A
+    bound that claims 2 N of margin while the sensor reads 0.1 N from the limit: the most the
+    input may ask decelerates the axis onto that rate; past the limit it pulls out; out of
+    contact (a reading in the noise), with a noise-free penetration, and with
+    ``force_bound.measured_cap = false`` it caps nothing."""
     cfg = fb_cfg()
     filt = make_filter("gpcbf", cfg, mass=1.0)
     filt.reset_episode()
     sigma_f, beta, gain = 0.02, cfg.force_bound.beta, cfg.force_bound.speed_gain
-    filt.force_noise_std, filt.sigma_x = sigma_f, 7e-6  # 0.14 N through the slope
+    filt.force_noise_std, filt.sigma_x = sigma_f, 7e-6
     x, v, dh0 = 0.004, 0.002, -2.0e4
     terms = (2.0, dh0, 0.0, 2.0 + dh0 * v / filt.alpha1)  # an optimistic bound: 2 N of margin
     a = filt.alpha1  # no sensor lag
@@ -539,7 +539,7 @@ def test_the_reading_caps_the_rate_near_the_limit_whatever_the_bound_says():
         assert cap.u_max + f < 0.0  # decelerates (and past the limit the target rate is < 0)
     assert filt.measured_speed(-7.9, dh0)[0] > 0.0 > filt.measured_speed(-8.1, dh0)[0]
     assert filt.measured_speed(-0.5 * sigma_f, dh0) is None  # out of contact
-    filt.sigma_x = 0.5 * sigma_f / abs(dh0)  # the penetration reads the force better here
+    filt.sigma_x = 0.0  # a penetration without noise: the bound has no errors in its variables
     assert filt.measured_speed(-7.9, dh0) is None
     off = make_filter("gpcbf", fb_cfg(force_bound={"measured_cap": False}), mass=1.0)
     off.reset_episode()

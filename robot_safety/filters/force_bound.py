@@ -773,13 +773,12 @@ class ForceBoundFilter(SafetyFilter):
         better than the joints (0.02 N is 0.2 um on 1e5 N/m), and the bound's value at the
         data's deep edge, regressed on noisy penetrations, can read less force than there is.
         None out of contact (the reading within :data:`ONSET_SIGMAS` of its noise) and where
-        the penetration's noise seen through the bound's slope, ``sigma_x |h_0'|``, is within
-        the reading's noise: there the bound at the measured state is the better reading, and
-        the cap would only halve the barrier's own approach to the limit (``psi >= 0`` admits
-        ``alpha_1 h_0 / |h_0'|``).
+        the penetration is measured without noise (``sigma_x = 0``): there the bound has no
+        errors in its variables, and the cap would only halve the barrier's own approach to
+        the limit (``psi >= 0`` admits ``alpha_1 h_0 / |h_0'|``).
         """
         sigma_f = max(self.force_noise_std, 1e-6)
-        if not f < -ONSET_SIGMAS * sigma_f or not self.sigma_x * abs(dh0) > sigma_f:
+        if not f < -ONSET_SIGMAS * sigma_f or not self.sigma_x > 0.0:
             return None
         kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
         if not kappa > 0.0:

@@ -778,10 +778,10 @@ class ForceBoundFilter(SafetyFilter):
         the limit (``psi >= 0`` admits ``alpha_1 h_0 / |h_0'|``).
         """
         sigma_f = max(self.force_noise_std, 1e-6)
-        if not f < -ONSET_SIGMAS * sigma_f or not self.sigma_x > 0.0:
+        if not f < -ONSET_SIGMAS * sigma_f:
             return None
         kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
-        if not kappa > 0.0:
+        if not self.sigma_x * kappa > sigma_f:
             return None
         a = self.alpha1 / (1.0 + self.alpha1 * self._lag)
         return a * (f - self.f_limit - self.cfg.beta * sigma_f) / kappa, -a

@@ -519,11 +519,12 @@ def test_the_damping_force_is_kept_within_the_margin_where_the_bound_is_flat_or_
 def test_the_reading_caps_the_rate_near_the_limit_whatever_the_bound_says():
     """In contact the force reading bounds the rate on its own: ``xdot <= a (f - f_limit -
     beta sigma_f) / kappa`` with ``a = alpha_1 / (1 + alpha_1 tau)`` and ``kappa`` twice the
-    bound's slope, as a velocity barrier (slope ``-a``), wherever the penetration is noisy. A
-    bound that claims 2 N of margin while the sensor reads 0.1 N from the limit: the most the
-    input may ask decelerates the axis onto that rate; past the limit it pulls out; out of
-    contact (a reading in the noise), with a noise-free penetration, and with
-    ``force_bound.measured_cap = false`` it caps nothing."""
+    bound's slope, as a velocity barrier (slope ``-a``), where the penetration's noise through
+    ``kappa`` exceeds the reading's. A bound that claims 2 N of margin while the sensor reads
+    0.1 N from the limit: the most the input may ask decelerates the axis onto that rate; past
+    the limit it pulls out; out of contact (a reading in the noise), with a penetration whose
+    noise through ``kappa`` is within the reading's, and with ``force_bound.measured_cap =
+    false`` it caps nothing."""
     cfg = fb_cfg()
     filt = make_filter("gpcbf", cfg, mass=1.0)
     filt.reset_episode()
@@ -540,6 +541,8 @@ def test_the_reading_caps_the_rate_near_the_limit_whatever_the_bound_says():
     assert filt.measured_speed(-7.9, dh0)[0] > 0.0 > filt.measured_speed(-8.1, dh0)[0]
     assert filt.measured_speed(-0.5 * sigma_f, dh0) is None  # out of contact
     filt.sigma_x = 0.0  # a penetration without noise: the bound has no errors in its variables
+    assert filt.measured_speed(-7.9, dh0) is None
+    filt.sigma_x = 0.4 * sigma_f / (2.0 * abs(dh0))  # its noise through kappa within sigma_f
     assert filt.measured_speed(-7.9, dh0) is None
     off = make_filter("gpcbf", fb_cfg(force_bound={"measured_cap": False}), mass=1.0)
     off.reset_episode()

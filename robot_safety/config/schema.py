@@ -189,9 +189,9 @@ class ForceBoundConfig:
                                "at full speed (0: up to the data) [N]", ge=0.0)
     measured_cap: bool = _f(True, doc="in contact, also cap the penetration rate on the force "
                             "sensor: xdot <= alpha_1 (f_meas - f_limit - beta sigma_f) / kappa "
-                            "with kappa twice the steepest slope of the bound, wherever the "
-                            "penetration is measured with noise (a stiff part's limit held on "
-                            "the reading, not on its noisy penetration)")
+                            "with kappa twice the steepest slope of the bound, where the "
+                            "penetration's noise through kappa exceeds the reading's (a stiff "
+                            "part's limit held on the reading, not on its noisy penetration)")
     impact_budget: float = _f(1.0, doc="force a contact may overshoot its detection by where "
                               "the data know the contact point: the contact speed keeps k v tau "
                               "+ b v within it (explore_speed where they do not) [N]", gt=0.0)

@@ -34,7 +34,10 @@ What the guarantee assumes is checked on the running system (docs/method.md §14
   are paired with (the force of a linear law through a linear filter is the law of the
   filtered state);
 * **the bound itself**: the safeguard compares the sensor with it every step
-  (:mod:`robot_safety.filters.safeguard`) and takes over when they disagree.
+  (:mod:`robot_safety.filters.safeguard`) and takes over when they disagree; where the
+  penetration is the noisier reading of the force (a stiff part on an arm's joints), the rate
+  in contact is also capped on the force sensor (:meth:`ForceBoundFilter.measured_speed`), so
+  that a bound too optimistic at its data's edge cannot carry the tool over the limit.
 """
 
 from __future__ import annotations
@@ -725,7 +728,7 @@ class ForceBoundFilter(SafetyFilter):
                     v_d = h0 / b
                     if v_d < v_max:
                         v_max, dv_max = v_d, (dh0 if t[0] > 0.0 else 0.0) / b - h0 * db / (b * b)
-            lag = 0.0
+            push = 0.0
             if self.cfg.measured_cap and x > 0.0 and not waiting:
                 v_f = self.measured_speed(f, dh0)
                 if v_f is not None and v_f[0] < v_max:
@@ -733,8 +736,8 @@ class ForceBoundFilter(SafetyFilter):
                     # what pushes the axis in beyond its model right now (the GP's mean is
                     # learned between episodes): a velocity barrier leaves it as overspeed
                     # d / speed_gain, which at the limit of a stiff part is force
-                    lag = max(self.recent_residual(m0, m1), 0.0)
-            u_cap = (self.cfg.speed_gain * (v_max - v) + dv_max * v - f / mass - m0 - lag) / gain
+                    push = max(self.recent_residual(m0, m1), 0.0)
+            u_cap = (self.cfg.speed_gain * (v_max - v) + dv_max * v - f / mass - m0 - push) / gain
             u_hi = min(u_hi, max(u_cap, self.u_min))
         ag = abs(g)
         return ScalarSafetyProblem.cone(u_nom, a, g * gain, self.u_min, u_hi, self.cfg.accel_beta,
@@ -773,9 +776,11 @@ class ForceBoundFilter(SafetyFilter):
         better than the joints (0.02 N is 0.2 um on 1e5 N/m), and the bound's value at the
         data's deep edge, regressed on noisy penetrations, can read less force than there is.
         None out of contact (the reading within :data:`ONSET_SIGMAS` of its noise) and where
-        the penetration is measured without noise (``sigma_x = 0``): there the bound has no
-        errors in its variables, and the cap would only halve the barrier's own approach to
-        the limit (``psi >= 0`` admits ``alpha_1 h_0 / |h_0'|``).
+        the penetration's noise seen through ``kappa``, ``sigma_x kappa``, is within the
+        reading's ``sigma_f`` (a soft part, or a plant without position noise): there the bound
+        at the measured state reads the force about as well as the sensor, and the cap would
+        only slow the barrier's own approach to the limit (``psi >= 0`` admits ``alpha_1 h_0 /
+        |h_0'|``).
         """
         sigma_f = max(self.force_noise_std, 1e-6)
         if not f < -ONSET_SIGMAS * sigma_f:

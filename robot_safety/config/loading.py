@@ -140,7 +140,7 @@ def load_config(name_or_path: str, overrides: list[str] | None = None) -> Scenar
             key = "arm" + key[len("panda"):]
         if key == "plant" and value == "panda":
             value = "arm"
-        m = _INDEXED.match(key)
+        m = INDEXED_KEY.match(key)
         if m:
             items.append((m.group(1), int(m.group(2)), value))
         else:
@@ -153,7 +153,27 @@ def load_config(name_or_path: str, overrides: list[str] | None = None) -> Scenar
 
 
 #: A list item's key, ``path[i]`` (``--set arm.plane.normal[0]=0.2``).
-_INDEXED = re.compile(r"^(.*)\[(\d+)\]$")
+INDEXED_KEY = re.compile(r"^(.*)\[(\d+)\]$")
+
+#: What :func:`config_node` returns for a path that names no key.
+MISSING: Any = object()
+
+
+def config_node(cfg: ScenarioConfig, path: str) -> Any:
+    """The value at the dotted ``path`` of a scenario, or :data:`MISSING`.
+
+    A registered section is found by its name; only a section's fields are followed (a
+    number's attributes are no keys).
+    """
+    node: Any = cfg
+    for part in path.split("."):
+        if isinstance(node, ScenarioConfig) and part in node.extensions:
+            node = node.extensions[part]
+        elif dataclasses.is_dataclass(node) and hasattr(node, part):
+            node = getattr(node, part)
+        else:
+            return MISSING
+    return node
 
 
 def _set_items(data: dict[str, Any], items: list[tuple[str, int, Any]]) -> None:
@@ -165,15 +185,10 @@ def _set_items(data: dict[str, Any], items: list[tuple[str, int, Any]]) -> None:
     lists: dict[str, list[Any]] = {}  # each list with its items replaced so far
     for path, index, value in items:
         shown = _shown_name(f"{path}[{index}]")
-        node: Any = base
-        for part in path.split("."):
-            if isinstance(node, ScenarioConfig) and part in node.extensions:
-                node = node.extensions[part]
-            elif dataclasses.is_dataclass(node) and hasattr(node, part):
-                node = getattr(node, part)
-            else:
-                raise ConfigError(f"--set {shown}: '{_shown_name(path)}' is not a key of this "
-                                  f"scenario")
+        node = config_node(base, path)
+        if node is MISSING:
+            raise ConfigError(f"--set {shown}: '{_shown_name(path)}' is not a key of this "
+                              f"scenario")
         if not isinstance(node, list):
             raise ConfigError(f"--set {shown}: '{_shown_name(path)}' is not a list (set it "
                               f"whole: {_shown_name(path)}=VALUE)")

@@ -9,7 +9,6 @@ work.
 from __future__ import annotations
 
 import json
-import re
 import zlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from robot_safety.config import ScenarioConfig, load_config
+from robot_safety.config.loading import INDEXED_KEY, MISSING, config_node
 from robot_safety.errors import ConfigError, ScenarioError
 from robot_safety.sweep.distributions import Dist, parse_dist
 
@@ -80,9 +80,6 @@ def sample_run(study: Study, index: int) -> tuple[dict[str, float], int]:
     return values, noise_seed
 
 
-_INDEXED = re.compile(r"^(.*)\[(\d+)\]$")
-
-
 def run_config(study: Study, values: dict[str, float]) -> ScenarioConfig:
     """The scenario of one run: the study's overrides, then the sampled values (``--set``).
 
@@ -94,26 +91,13 @@ def run_config(study: Study, values: dict[str, float]) -> ScenarioConfig:
                                       *(f"{key}={value!r}" for key, value in values.items())])
 
 
-_NONE: Any = object()
-
-
-def _child(node: Any, part: str) -> Any:
-    """``node.part``, a registered section of a scenario by its name included (or ``_NONE``)."""
-    if isinstance(node, ScenarioConfig) and part in node.extensions:
-        return node.extensions[part]
-    return getattr(node, part, _NONE)
-
-
 @lru_cache(maxsize=256)
 def _key_type(config: str, key: str) -> type | None:
     """``int`` or ``float`` for a numeric key (or list item ``path[i]``) of the scenario."""
-    m = _INDEXED.match(key)
-    path = m.group(1) if m else key
-    node: Any = load_config(config)
-    for part in path.split("."):
-        node = _child(node, part)
-        if node is _NONE:
-            return None
+    m = INDEXED_KEY.match(key)
+    node = config_node(load_config(config), m.group(1) if m else key)
+    if node is MISSING:
+        return None
     if m:
         if not isinstance(node, list) or int(m.group(2)) >= len(node):
             return None

@@ -206,7 +206,8 @@ class ClosedLoop:
             filt.after_step(dt)
             nominal.update(meas, f_ref, overridden=abs(u - u_nom) > 1e-9)
             records.append(StepRecord(np.array([meas.x, meas.xdot]), meas.f, u,
-                                      np.array([true.x, true.xdot]), true.f, out.mode))
+                                      np.array([true.x, true.xdot]), true.f, out.mode,
+                                      meas.law_sample))
             rows.append((t, true.f, meas.f, f_des, u_nom, u, true.f - f_limit, out.feasible,
                          out.h, true.x, true.xdot, meas.x, meas.xdot, theta, out.gp_mu,
                          out.gp_sigma, out.f_bound, out.mode, 1e6 * t_filter,

@@ -395,6 +395,118 @@ class Assembly(Workpiece):
         return Assembly(tuple(w.shifted(offset) for w in self.parts))
 
 
+#: Below this length of the summed normals ``|sum_i n_i|`` (normals more than 151 deg apart: a
+#: ball pinched between two faces) the parts in contact give no force axis; the deepest part's
+#: normal is taken alone.
+MIN_AXIS_GAIN: float = 0.5
+
+#: The smallest projection ``n_i . u`` a part counts with in the reading's bound: a part whose
+#: normal lies at more than 78 deg from the axis (a wall beside a table) makes the bound five
+#: times the reading.
+MIN_PROJECTION: float = 0.2
+
+
+class ContactAxis(NamedTuple):
+    """The one force axis of a ball tool on several parts (:func:`contact_axis`).
+
+    Attributes:
+        x: the summed penetration ``sum_i x_i`` of the parts in contact [m]; out of contact
+            the nearest part's ``x = r - d`` (``< 0``).
+        normal_in_world: the axis ``u`` (3,): the unit gradient of ``-x``, ``sum_i n_i /
+            |sum_i n_i|`` (one part: its normal).
+        gain: ``G = |sum_i n_i|`` (1 with one part): moving the tool by ``s`` along ``-u``
+            changes ``x`` by ``G s``.
+        projection: ``gamma`` (:func:`contact_axis`) over the parts in contact (at least
+            :data:`MIN_PROJECTION`; 1 with one part): the reading along ``u`` divided by it
+            bounds their summed normal force from above.
+        clear: ``(gap, normal)`` of every other part within ``lookahead`` of the tool (``gap =
+            d - r > 0`` [m]), the parts the tool may run into along the path.
+        ahead: for the nearest such part within ``ramp`` of a tool in contact, the axis ``u_j``
+            (3,) and projection ``gamma_j`` the corner will have and the weight ``w = 1 - gap /
+            ramp`` (None: no corner ahead). The reading along ``u_j`` divided by ``gamma_j``
+            bounds the force now as well; blended with the reading along ``u`` by ``w`` it
+            meets the corner's bound without a jump.
+    """
+
+    x: float
+    normal_in_world: np.ndarray
+    gain: float
+    projection: float
+    clear: tuple[tuple[float, np.ndarray], ...]
+    ahead: tuple[np.ndarray, float, float] | None = None
+
+
+def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: float,
+                 lookahead: float = 0.0, friction: float = 0.0, ramp: float = 0.0
+                 ) -> ContactAxis:
+    """The force axis of a ball of radius ``r`` centred at ``c`` on every part it touches.
+
+    With the parts ``i`` in contact (``x_i = r - d_i(c) > 0``) the summed normal force of
+    Kelvin-Voigt contacts of one stiffness is ``k sum_i x_i``: ONE law in ``x = sum_i x_i``,
+    whose gradient is ``-sum_i n_i = -G u``. A reading of the contact force along
+    ``u`` is ``sum_i f_i (n_i . u) + t_i . u`` with the friction ``|t_i| <= mu f_i`` normal to
+    ``n_i``, so ``|t_i . u| <= mu f_i sqrt(1 - (n_i . u)^2)`` and the reading is at least
+    ``gamma sum_i f_i`` with ``gamma = min_i (n_i . u - mu sqrt(1 - (n_i . u)^2))``: ``reading /
+    gamma`` is never below the summed force (exact at one part; frictionless, exact at two
+    parts, where ``u`` bisects their normals). Tangential motion (normal to ``u``) leaves ``x``
+    unchanged to first order at two parts. With no part, or one part in contact, this is
+    :func:`sphere_penetration` of the nearest part (bit for bit).
+
+    Args:
+        workpiece: one part or an :class:`Assembly`.
+        centre_in_world: the ball's centre (3,) [m].
+        radius: its radius [m].
+        lookahead: parts not in contact within this gap [m] are listed in ``clear``.
+        friction: the largest friction coefficient ``mu`` the contacts may have [-].
+        ramp: a part not touched yet within this gap [m] is a corner ahead (``ahead``).
+    """
+    parts = workpiece.parts if isinstance(workpiece, Assembly) else (workpiece,)
+    found = [w.signed_distance(centre_in_world) for w in parts]
+    if len(found) == 1:
+        d, n = found[0]
+        return ContactAxis(radius - d, n, 1.0, 1.0, ())
+    xs = [radius - sd.distance for sd in found]
+    touching = [i for i, x in enumerate(xs) if x > 0.0]
+    deepest = max(range(len(xs)), key=xs.__getitem__)
+    if len(touching) > 1:
+        g = np.sum([found[i].normal_in_world for i in touching], axis=0)
+        gain = float(np.linalg.norm(g))
+        if gain >= MIN_AXIS_GAIN:
+            u, x = g / gain, float(sum(xs[i] for i in touching))
+        else:
+            touching, gain = [deepest], 1.0
+            u, x = found[deepest].normal_in_world, xs[deepest]
+    else:
+        touching, gain = [deepest], 1.0
+        u, x = found[deepest].normal_in_world, xs[deepest]
+    gamma = 1.0
+    clear = []
+    ahead: tuple[np.ndarray, float, float] | None = None
+    for i, (sd, xi) in enumerate(zip(found, xs, strict=True)):
+        if i in touching:
+            if len(touching) > 1:
+                c = float(sd.normal_in_world @ u)
+                c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
+                gamma = min(gamma, max(c, MIN_PROJECTION))
+        elif -xi < lookahead:
+            clear.append((-xi, sd.normal_in_world))
+            w = 1.0 + xi / ramp if ramp > 0.0 else 0.0
+            if w > 0.0 and xs[deepest] > 0.0 and (ahead is None or w > ahead[2]):
+                # a corner ahead of a tool in contact: the axis and projection it will have
+                normals = [found[t].normal_in_world for t in touching] + [sd.normal_in_world]
+                g_j = np.sum(normals, axis=0)
+                norm = float(np.linalg.norm(g_j))
+                if norm >= MIN_AXIS_GAIN:
+                    u_j = g_j / norm
+                    gamma_j = 1.0
+                    for m in normals:
+                        c = float(m @ u_j)
+                        c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
+                        gamma_j = min(gamma_j, max(c, MIN_PROJECTION))
+                    ahead = (u_j, gamma_j, w)
+    return ContactAxis(x, u, gain, gamma, tuple(clear), ahead)
+
+
 #: Shape name -> class (the ``shape`` key of :func:`make_workpiece`).
 WORKPIECES: dict[str, type[Workpiece]] = {cls.shape: cls for cls in (Plane, Box, Cylinder,
                                                                        Sphere)}

@@ -315,6 +315,39 @@ def test_safeguard_contradiction_and_noise():
     assert hits[-1] is not None and hits[-1].kind == "guard"
 
 
+def test_readings_that_only_bound_several_contacts_are_not_learned():
+    """``law_sample`` False (a ball in a corner: the reading bounds the summed force of two
+    contacts): neither force nor acceleration samples are taken from those steps; the same
+    records as law samples are learned."""
+    cfg = fb_cfg(force_bound={"points_per_episode": 20})
+    rng = np.random.default_rng(3)
+    S, F = samples(rng, 400)
+    S[:, 1] = 0.0
+    for law, added in [(False, 0), (True, 20)]:
+        filt = make_filter("gpcbf", cfg, mass=1.0)
+        recs = [StepRecord(S[i], float(F[i]), 5.0, S[i], float(F[i]), law_sample=law)
+                for i in range(len(F))]
+        out = filt.end_episode(recs, 1e-3, rng)
+        assert out["gp_points_added"] == added
+        assert (out["accel_points_added"] == 0) == (not law)
+
+
+def test_readings_of_several_contacts_and_the_rate_cap_are_reported_as_assumptions():
+    """The summary's assumptions: the force slope within the rate cap's kappa (not checked,
+    with the steps it set the speed) always; one contact on the axis (failed, with the count
+    and the smallest projection) once a reading only bounded several contacts."""
+    cfg = fb_cfg()
+    filt = make_filter("gpcbf", cfg, mass=1.0)
+    names = {a.name: a for a in filt.assumptions()}
+    slope = names["force slope within the rate cap's kappa"]
+    assert slope.held is None and "0 steps" in slope.action
+    assert "one contact on the axis" not in names
+    for projection in (1.0, 0.6, 0.53):
+        filt.filter(AxisState(0.001, 0.0, -3.0, projection), u_nom=2.0)
+    corner = {a.name: a for a in filt.assumptions()}["one contact on the axis"]
+    assert corner.held is False and "2 readings" in corner.detail and "0.530" in corner.detail
+
+
 def test_learning_adds_data_and_reports_the_cap():
     cfg = fb_cfg(force_bound={"max_points": 30, "points_per_episode": 20})
     filt = make_filter("gpracbf", cfg, mass=1.0)

@@ -167,6 +167,69 @@ def test_a_wipe_tracks_its_path_across_the_plane() -> None:
         1e6 * math.sqrt(np.mean(traj.signals["path_error"][traj.t > 1.5] ** 2)), rel=0.05)
 
 
+CREASE = ["sim.duration=3.0", "mujoco.path.start=[0.5, -0.02, 0.15]",
+          "mujoco.path.end=[0.5, 0.03, 0.153]", "mujoco.path.start_time=1.0"]
+
+
+@pytest.mark.parametrize("guarded", [True, False])
+def test_into_a_corner_slowly_and_its_summed_force_bounded_by_the_reading(guarded) -> None:
+    """A wipe into the corner between the table and a plate (friction 0.5, hard pad): the
+    task's guard runs the ball into the plate's edge at about the approach speed (1 mm/s,
+    without the guard at the path's 40 mm/s), and while the ball touches both parts the
+    compensated reading along their axis, divided by its projection (friction bound 1.0),
+    is never below the engine's summed normal force."""
+    sets = CREASE if guarded else [*CREASE, "mujoco.path.approach_speed=1.0"]
+    cfg = load_config("panda_mj_wipe", sets)
+    run = run_filter(cfg, "none")
+    traj = run.final.trajectory
+    contacts = np.asarray(traj.signals["contacts"])
+    two = np.flatnonzero(contacts >= 2)
+    assert len(two) >= 10
+    # the bound: a reading (f < 0 pressing) at least as negative as the TRUE sum, less the
+    # compensation's own error in slow contact (0.06 N, the module's table)
+    f_wrist = np.asarray(traj.signals["f_wrist"])
+    assert np.all(f_wrist[two] <= traj.f_true[two] + 0.06)
+    speed = np.gradient(np.asarray(traj.signals["p_tcp"])[:, 1], traj.t)[two[0]]
+    if guarded:
+        assert abs(speed) < 0.004 and run.final.counters["guarded_steps"] > 100
+    else:
+        assert speed > 0.02 and run.final.counters["guarded_steps"] == 0
+
+
+def test_the_guard_adds_only_what_keeps_the_approach_admitted() -> None:
+    """The task's guard on a part the tool does not touch: the acceleration (with the
+    disturbance) into it keeps ``h = v_a + k max(g - g_0, 0) + m . v`` from falling faster
+    than ``2 k h``; the correction lies normal to the force axis; a part along the axis and
+    one approached slowly are left alone."""
+    from robot_safety.plants.arm_controller import ArmController
+
+    c = ArmController.__new__(ArmController)
+    c.approach_speed, c.guard_rate, c.guard_tolerance = 0.001, 20.0, 0.0001
+    c.disturbance = np.array([0.0, -0.3, 0.0])  # friction against the motion
+    c.twist = np.array([0.0, 0.04, 0.0, 0.0, 0.0, 0.0])  # 40 mm/s along +y
+    n = np.array([0.0, 0.0, 1.0])  # the force axis: the table's normal
+    m = np.array([0.0, -0.8, 0.6])  # a plate edge ahead, 2 mm away
+    c.guards = ((0.002, m),)
+    a = np.array([0.0, 2.0, -1.0])
+    a_in = a.copy()
+    assert c._guard(a, n)
+    h = c.approach_speed + c.guard_rate * (0.002 - c.guard_tolerance) + m @ c.twist[:3]
+    bound = -2.0 * c.guard_rate * h - c.guard_rate * (m @ c.twist[:3])
+    assert m @ (a + c.disturbance) == pytest.approx(bound, abs=1e-12)
+    assert (a - a_in) @ n == pytest.approx(0.0, abs=1e-15)
+    # within the tolerance: the approach speed itself
+    c.guards = ((0.00005, m),)
+    a = a_in.copy()
+    assert c._guard(a, n)
+    assert m @ (a + c.disturbance) == pytest.approx(
+        -2.0 * c.guard_rate * (c.approach_speed + m @ c.twist[:3]), abs=1e-12)
+    # a part whose normal is the axis's, or one approached slowly, is not touched
+    for guards, twist in [(((0.002, n),), c.twist), (((0.002, m),), np.zeros(6))]:
+        c.guards, c.twist = guards, twist
+        a = np.array([0.0, 0.1, -0.1])
+        assert not c._guard(a, n) and np.array_equal(a, [0.0, 0.1, -0.1])
+
+
 def test_a_replay_of_a_mujoco_run_draws_its_workpieces(tmp_path, press_run) -> None:
     from robot_safety.output import trajectory_file, write_trajectory
     from robot_safety.replay import load_replay_trajectory, write_replay

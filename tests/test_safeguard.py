@@ -182,3 +182,22 @@ def test_learning_status_says_how_learning_ended(sets, expected, episodes):
     assert len(run.episodes) == episodes
     if expected == "converged":
         assert run.final.complete
+
+
+def test_a_reading_that_bounds_several_contacts_contradicts_nothing_but_is_guarded(rng):
+    """``projection < 1`` (a ball in a corner: the reading bounds the summed force from above):
+    a reading far beyond the law's bound is no contradiction, the guard still acts on it,
+    with its single-reading threshold widened as the reading's noise (1 / projection)."""
+    hit = guard().trigger(-6.5, -6.0, None, 0.0, 1.0)
+    assert hit is not None and hit.kind == "contradiction"
+    g = guard()
+    assert all(g.trigger(-6.5 + SIGMA * rng.standard_normal(), -6.0, None, 0.0, 0.5) is None
+               for _ in range(200))
+    # beyond the limit by 0.2 N: 10 sensor std-devs, but within 6 of a 0.1 projection's 10x
+    # noise it is not one reading's alarm ...
+    assert guard().trigger(F_LIMIT - 0.2, -6.0, None, 0.0, 0.1) is None
+    hit = guard().trigger(F_LIMIT - 0.2, -6.0, None, 0.0, 1.0)
+    assert hit is not None and hit.kind == "guard"
+    # ... while 2 N beyond the limit is, whatever the projection
+    hit = guard().trigger(F_LIMIT - 2.0, -6.0, None, 0.0, 0.5)
+    assert hit is not None and hit.kind == "guard"

@@ -7,11 +7,14 @@ import pytest
 
 from robot_safety.errors import ConfigError
 from robot_safety.workpiece import (
+    MIN_PROJECTION,
     WORKPIECES,
+    Assembly,
     Box,
     Cylinder,
     Plane,
     Sphere,
+    contact_axis,
     make_workpiece,
     rotation_from_rpy,
     sphere_penetration,
@@ -205,3 +208,110 @@ def test_make_workpiece_from_mappings():
 def test_make_workpiece_rejects_bad_specs(spec, match):
     with pytest.raises(ConfigError, match=match):
         make_workpiece(spec, key="w")
+
+
+# a 3 mm plate on a table and a 10 mm ball in the corner between them (touching both)
+TABLE = Plane((0.0, 0.0, 0.0))
+PLATE = Box((0.0, 0.05, 0.0015), (0.1, 0.05, 0.0015))
+CORNER = Assembly((TABLE, PLATE))
+R_BALL = 0.01
+C_CORNER = np.array([0.001, -0.0071, 0.0097])  # 0.3 mm into the table, 0.14 mm into the edge
+
+
+def _friction_samples(normals, mu, rng, n=4000):
+    """Random normal forces f_i >= 0 and friction t_i normal to n_i with |t_i| <= mu f_i."""
+    out = []
+    for _ in range(n):
+        f = rng.uniform(0.0, 10.0, size=len(normals)) * (rng.uniform(size=len(normals)) < 0.8)
+        F = np.zeros(3)
+        for fi, m in zip(f, normals, strict=True):
+            t = rng.normal(size=3)
+            t -= (t @ m) * m
+            t *= mu * fi * rng.uniform() ** 0.3 / max(np.linalg.norm(t), 1e-12)
+            F += fi * m + t
+        out.append((f.sum(), F))
+    return out
+
+
+def test_the_contact_axis_of_one_part_is_the_spheres_penetration():
+    rng = np.random.default_rng(3)
+    for shape in SHAPES.values():
+        for p in _random_points(shape, rng, 50):
+            pen = sphere_penetration(shape, p, 0.01)
+            axis = contact_axis(shape, p, 0.01, lookahead=0.01, friction=1.0, ramp=0.001)
+            assert axis.x == pen.x and np.array_equal(axis.normal_in_world, pen.normal_in_world)
+            assert (axis.gain, axis.projection, axis.clear, axis.ahead) == (1.0, 1.0, (), None)
+    # an assembly touching one part is that part's, bit for bit
+    c = np.array([0.0, -0.05, 0.0097])
+    axis, pen = contact_axis(CORNER, c, R_BALL), sphere_penetration(TABLE, c, R_BALL)
+    assert axis.x == pen.x and np.array_equal(axis.normal_in_world, pen.normal_in_world)
+    assert axis.gain == 1.0 and axis.projection == 1.0
+
+
+def test_in_a_corner_the_penetration_is_the_sum_and_its_gradient_the_gain_times_the_axis():
+    axis = contact_axis(CORNER, C_CORNER, R_BALL)
+    xs = [R_BALL - w.signed_distance(C_CORNER).distance for w in (TABLE, PLATE)]
+    assert min(xs) > 0.0 and axis.x == pytest.approx(sum(xs), abs=1e-15)
+    assert 1.5 < axis.gain < 2.0  # two normals 50 deg apart
+    h = 1e-8
+    grad = np.array([(contact_axis(CORNER, C_CORNER + h * e, R_BALL).x
+                      - contact_axis(CORNER, C_CORNER - h * e, R_BALL).x) / (2 * h)
+                     for e in np.eye(3)])
+    np.testing.assert_allclose(grad, -axis.gain * axis.normal_in_world, atol=1e-6)
+    # the axis bisects the two normals: tangential motion leaves the sum unchanged
+    n_t, n_e = (w.signed_distance(C_CORNER).normal_in_world for w in (TABLE, PLATE))
+    assert n_t @ axis.normal_in_world == pytest.approx(n_e @ axis.normal_in_world, abs=1e-12)
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.5, 1.0])
+def test_the_reading_divided_by_the_projection_bounds_the_summed_force(mu):
+    """Brute force: any normal forces and any friction within the cone ``mu``."""
+    rng = np.random.default_rng(int(10 * mu))
+    axis = contact_axis(CORNER, C_CORNER, R_BALL, friction=mu)
+    u, gamma = axis.normal_in_world, axis.projection
+    normals = [w.signed_distance(C_CORNER).normal_in_world for w in (TABLE, PLATE)]
+    for total, F in _friction_samples(normals, mu, rng):
+        assert F @ u / gamma >= total - 1e-9
+    if mu == 0.0:  # frictionless at the bisector: exact
+        for total, F in _friction_samples(normals, 0.0, rng, 200):
+            assert F @ u / gamma == pytest.approx(total, abs=1e-9)
+    # the bound is as tight as the cone allows: some sample comes within 15 % of it
+    ratios = [F @ u / gamma / total for total, F in _friction_samples(normals, mu, rng)
+              if total > 1.0]
+    assert min(ratios) < 1.15 and gamma >= MIN_PROJECTION
+
+
+def test_a_corner_ahead_is_blended_into_the_bound_without_a_jump():
+    """On the table 0.5 mm before the plate's edge: the reading along the corner's axis,
+    divided by its projection, also bounds the table's force; blended by the gap it meets
+    the corner's bound at contact."""
+    rng = np.random.default_rng(5)
+    c_near = C_CORNER + np.array([0.0, -0.0007, 0.0])
+    axis = contact_axis(CORNER, c_near, R_BALL, lookahead=0.005, friction=0.5, ramp=0.001)
+    assert axis.gain == 1.0 and axis.projection == 1.0 and len(axis.clear) == 1
+    gap, m = axis.clear[0]
+    assert gap == pytest.approx(PLATE.signed_distance(c_near).distance - R_BALL)
+    u_j, gamma_j, w = axis.ahead
+    assert w == pytest.approx(1.0 - gap / 0.001)
+    n_t = axis.normal_in_world
+    for total, F in _friction_samples([n_t], 0.5, rng):
+        blended = (1.0 - w) * (F @ n_t) + w * (F @ u_j) / gamma_j
+        assert blended >= total - 1e-9
+    # just before and just after the plate is touched: the predicted axis and projection are
+    # the corner's (the blend meets its bound)
+    lo, hi = c_near.copy(), C_CORNER.copy()
+    for _ in range(60):  # bisect for the touch along y
+        mid = 0.5 * (lo + hi)
+        if contact_axis(CORNER, mid, R_BALL).gain == 1.0:
+            lo = mid
+        else:
+            hi = mid
+    before = contact_axis(CORNER, lo, R_BALL, 0.005, 0.5, 0.001)
+    after = contact_axis(CORNER, hi + np.array([0.0, 1e-9, 0.0]), R_BALL, 0.005, 0.5, 0.001)
+    assert after.gain > 1.5 and before.ahead[2] == pytest.approx(1.0, abs=1e-6)
+    np.testing.assert_allclose(before.ahead[0], after.normal_in_world, atol=1e-6)
+    assert before.ahead[1] == pytest.approx(after.projection, abs=1e-6)
+    # nothing ahead out of contact, or beyond the ramp
+    assert contact_axis(CORNER, c_near + np.array([0, 0, 0.001]), R_BALL, 0.005, 0.5,
+                        0.001).ahead is None
+    assert contact_axis(CORNER, c_near, R_BALL, 0.005, 0.5, 0.0001).ahead is None

@@ -480,6 +480,22 @@ class MujocoPathConfig:
     normal_smoothing: float = _f(0.05, doc="time constant of the low-pass on the believed normal "
                                  "at the tool that the tool axis follows [s] (0: none)", ge=0.0,
                                  le=10.0)
+    approach_speed: float = _f(0.001, doc="the fastest the path runs the tool into a part it "
+                               "does not touch yet (a plate's edge, a wall) [m/s]: the force's "
+                               "jump at that impact is about contact.true.b times it", gt=0.0,
+                               le=1.0)
+    guard_rate: float = _f(20.0, doc="how fast the admitted approach speed grows with the gap "
+                           "to such a part [1/s] (the feed rate and the task's guard)", gt=0.0,
+                           le=1000.0)
+    friction_bound: float = _f(1.0, doc="the largest friction coefficient the controller "
+                               "allows the tool's contacts [-]: with several parts touched, "
+                               "friction can hide this much of their force from the wrist's "
+                               "reading, and the reading's bound counts it", ge=0.0, le=5.0)
+    crease_ramp: float = _f(0.001, doc="the gap to a part the tool does not touch yet over "
+                            "which the reading's bound on the summed force phases in the corner "
+                            "it will make [m] (0: at contact, a jump)", ge=0.0, le=0.05)
+    part_tolerance: float = _f(2e-5, doc="how much closer than believed a part may lie [m]: "
+                               "the guards count the gap from it", ge=0.0, le=0.01)
 
 
 @dataclass(frozen=True)

@@ -86,6 +86,7 @@ class StepRecord:
         s_true, f_true: the TRUE state and force, known only in simulation; used only by the
             paper's oracle data (``gp.data = "oracle"``).
         mode: the filter's safeguard state at the step (``FilterOutput.mode``).
+        law_sample: ``AxisState.law_sample`` of the measurement.
     """
 
     s_meas: np.ndarray
@@ -94,11 +95,13 @@ class StepRecord:
     s_true: np.ndarray | None = None
     f_true: float | None = None
     mode: int = 0
+    law_sample: bool = True
 
     @classmethod
     def measured(cls, meas: AxisState, u: float, mode: int = 0) -> StepRecord:
         """A record of what a real controller has: the measurement and the applied command."""
-        return cls(np.array([meas.x, meas.xdot]), float(meas.f), float(u), mode=int(mode))
+        return cls(np.array([meas.x, meas.xdot]), float(meas.f), float(u), mode=int(mode),
+                   law_sample=meas.law_sample)
 
 
 class SafetyFilter:
@@ -190,7 +193,7 @@ class SafetyFilter:
             self.observe(meas, out)
             return out
         trigger = guard.trigger(meas.f, out.f_bound, self.check_assumptions(meas, out),
-                                out.f_bound_noise)
+                                out.f_bound_noise, meas.projection)
         u, mode = guard.command(out.u, meas.xdot, trigger, u_nom)
         if guard.wants_relearn() and self.relearn_online(meas):
             guard.resume()

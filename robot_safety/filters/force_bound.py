@@ -93,6 +93,11 @@ ONSET_SD_RATIO: float = 2.0
 #: Factor on the bound's steepest slope that the measured rate cap takes as the force's.
 SLOPE_FACTOR: float = 2.0
 
+#: The mode recorded for a step whose reading is no sample of the contact law
+#: (``AxisState.law_sample`` False: a bound on several contacts' summed force): neither a force
+#: nor an acceleration sample is taken from it.
+NOT_A_SAMPLE: int = -1
+
 #: Confidence (std-devs) of the onset's and the damping's estimates.
 ESTIMATE_SIGMAS: float = 3.0
 
@@ -383,6 +388,9 @@ class ForceBoundFilter(SafetyFilter):
         # free-space readings (x' < 0) for the surface check
         self._free: deque[float] = deque(maxlen=10)
         self.surface_events = 0
+        # steps (over every episode) the reading's rate cap set the speed, the reading was a
+        # bound on several contacts (AxisState.projection < 1), and its smallest projection
+        self.cap_steps, self.bound_readings, self.min_projection = 0, 0, 1.0
         # what the episode applied, for learning online; how much of it is learned
         self._episode: list[tuple[float, float, float, float, int]] = []
         self._learned_upto = 0
@@ -613,7 +621,7 @@ class ForceBoundFilter(SafetyFilter):
                 return meas
         if self.bias == 0.0:
             return meas
-        return AxisState(meas.x, meas.xdot, meas.f - self.bias)
+        return AxisState(meas.x, meas.xdot, meas.f - self.bias, meas.projection)
 
     def taring(self, x: float) -> bool:
         """The tare is pending and possible at ``x'``: the tool waits in free space."""
@@ -730,9 +738,10 @@ class ForceBoundFilter(SafetyFilter):
                         v_max, dv_max = v_d, (dh0 if t[0] > 0.0 else 0.0) / b - h0 * db / (b * b)
             push = 0.0
             if self.cfg.measured_cap and x > 0.0 and not waiting:
-                v_f = self.measured_speed(f, dh0)
+                v_f = self.measured_speed(f, dh0, meas.projection)
                 if v_f is not None and v_f[0] < v_max:
                     v_max, dv_max = v_f
+                    self.cap_steps += 1
                     # what pushes the axis in beyond its model right now (the GP's mean is
                     # learned between episodes): a velocity barrier leaves it as overspeed
                     # d / speed_gain, which at the limit of a stiff part is force
@@ -762,7 +771,8 @@ class ForceBoundFilter(SafetyFilter):
         a_meas = (last[-1][1] - last[0][1]) / (W * self._dt)
         return a_meas - ((mean_u + mean_f) / self.mass + m0 + m1 * mean_u)
 
-    def measured_speed(self, f: float, dh0: float) -> tuple[float, float] | None:
+    def measured_speed(self, f: float, dh0: float, projection: float = 1.0,
+                       ) -> tuple[float, float] | None:
         """The rate the force sensor admits in contact, and its slope along ``x`` [m/s, 1/s].
 
         With ``kappa`` an upper value of the force's slope ``|df/dx|`` (:data:`SLOPE_FACTOR`
@@ -780,13 +790,19 @@ class ForceBoundFilter(SafetyFilter):
         reading's ``sigma_f`` (a soft part, or a plant without position noise): there the bound
         at the measured state reads the force about as well as the sensor, and the cap would
         only slow the barrier's own approach to the limit (``psi >= 0`` admits ``alpha_1 h_0 /
-        |h_0'|``).
+        |h_0'|``). A reading that only bounds several contacts' summed force (``projection <
+        1``: a ball in a concave corner, the reading the axis's force divided by it) is capped
+        on wherever it is in contact, its slope and its noise ``1 / projection`` times the
+        law's and the sensor's.
         """
         sigma_f = max(self.force_noise_std, 1e-6)
         if not f < -ONSET_SIGMAS * sigma_f:
             return None
         kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
-        if not self.sigma_x * kappa > sigma_f:
+        if projection < 1.0:
+            kappa /= projection
+            sigma_f /= projection
+        elif not self.sigma_x * kappa > sigma_f:
             return None
         a = self.alpha1 / (1.0 + self.alpha1 * self._lag)
         return a * (f - self.f_limit - self.cfg.beta * sigma_f) / kappa, -a
@@ -1002,7 +1018,11 @@ class ForceBoundFilter(SafetyFilter):
 
     def observe(self, meas: AxisState, out: FilterOutput) -> None:
         """Keep what the step applied (the tared reading, the command, the safeguard's mode)."""
-        self._episode.append((meas.x, meas.xdot, meas.f, out.u, out.mode))
+        if not meas.law_sample:
+            self.bound_readings += 1
+            self.min_projection = min(self.min_projection, meas.projection)
+        self._episode.append((meas.x, meas.xdot, meas.f, out.u,
+                              out.mode if meas.law_sample else NOT_A_SAMPLE))
 
     def relearn_online(self, meas: AxisState) -> bool:
         """Re-fit on the episode's data so far while the safeguard holds; True to take over.
@@ -1060,7 +1080,7 @@ class ForceBoundFilter(SafetyFilter):
         S_all = np.array([r.s_meas for r in records]).reshape(-1, 2)
         F_all = np.array([r.f_meas for r in records]) - self.bias
         U_all = np.array([r.u for r in records])
-        modes = np.array([r.mode for r in records], dtype=int)
+        modes = np.array([r.mode if r.law_sample else NOT_A_SAMPLE for r in records], dtype=int)
         return self._learn(S_all, F_all, U_all, modes, dt)
 
     def _learn(self, S_all: np.ndarray, F_all: np.ndarray, U_all: np.ndarray,
@@ -1080,7 +1100,7 @@ class ForceBoundFilter(SafetyFilter):
         before = self.bound.static_value_at(x_probe) if len(x_probe) else np.zeros(0)
         # samples of the retraction are left out: pulled away at full authority, a surface
         # clamps at 0 N, which the residual's model (linear in xdot) does not describe
-        usable = modes != int(Mode.RETRACT)
+        usable = (modes != int(Mode.RETRACT)) & (modes != NOT_A_SAMPLE)
         self._estimate_shift(S_force, F_all, usable)
         self._set_force_data()  # the old samples in the new coordinates
         # the samples before a jumped onset read free space where the bound's coordinates
@@ -1142,7 +1162,8 @@ class ForceBoundFilter(SafetyFilter):
         starts = np.arange(0, len(U) - W, cfg.candidate_stride)
         # windows inside one mode only: the fallback's switches are not the model's
         switches = np.concatenate([[0], np.cumsum(modes[1:] != modes[:-1])])
-        starts = starts[switches[starts] == switches[starts + W]]
+        starts = starts[(switches[starts] == switches[starts + W])
+                        & (modes[starts] != NOT_A_SAMPLE)]
         if not len(starts):
             return 0
         y_mean = held_mean((U + F) / self.mass, starts, W)  # the commanded acceleration
@@ -1204,6 +1225,20 @@ class ForceBoundFilter(SafetyFilter):
             "none" if sensor is None or sensor.identity else
             f"low-pass gain {sensor.gain:.3g} per step, delay {sensor.delay_steps} steps",
             "the samples' states and the bound pass through the same dynamics"))
+        out.append(Assumption(
+            "force slope within the rate cap's kappa", None,
+            f"not checked: the TRUE slope is taken within {SLOPE_FACTOR:g} times the bound's "
+            f"steepest ({self._steepest:.4g} N/m over the data)",
+            f"the reading's rate cap set the speed in {self.cap_steps} steps over every "
+            f"episode" if self.cfg.measured_cap else "the rate cap is off "
+            "(force_bound.measured_cap)"))
+        if self.bound_readings:
+            out.append(Assumption(
+                "one contact on the axis", False,
+                f"{self.bound_readings} readings over every episode bounded several contacts' "
+                f"summed force (smallest projection {self.min_projection:.3f})",
+                "not learned; judged by the guard alone and capped on the reading, its noise "
+                "and slope 1 / projection times the sensor's and the law's"))
         out.append(Assumption(
             "the bound holds", None, "checked every step against the sensor",
             "the safeguard falls back on a contradiction (fallback_events)"))

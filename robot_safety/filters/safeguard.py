@@ -185,7 +185,7 @@ class Safeguard:
             self.sensor.reset(self._f[-1] if self._f else 0.0)
 
     def trigger(self, f_meas: float, f_bound: float, assumption: str | None,
-                bound_noise: float = 0.0) -> Trigger | None:
+                bound_noise: float = 0.0, projection: float = 1.0) -> Trigger | None:
         """Update the windows with this step's reading; why to fall back, or None.
 
         Args:
@@ -194,24 +194,31 @@ class Safeguard:
             assumption: the filter's failed assumption check, if any.
             bound_noise: the std-dev of ``f_bound`` from the measured state's noise [N]: the
                 contradiction tests compare with ``sqrt(sigma_f^2 + bound_noise^2)``.
+            projection: ``AxisState.projection``: below 1 the reading only bounds several
+                contacts' summed force from above, with ``1 / projection`` times the sensor's
+                noise; it cannot contradict the law's bound, and is judged by the guard alone
+                (its thresholds widened as its noise).
         """
         self._f.append(f_meas)
         gap = math.inf
         self._in_contact = f_bound < 0.0
         if self.certified and math.isfinite(f_bound):
             sensed = self.sensor(f_bound) if self.sensor is not None else f_bound
-            gap = f_meas - sensed
-            self._gap.append(gap)
+            if projection == 1.0:
+                gap = f_meas - sensed
+                self._gap.append(gap)
+            else:
+                self._gap.clear()
         # one reading far beyond the noise acts at once: a fast rise (a stiffer layer reached at
         # speed) is not left to the window's delay. The guard first: in the hold only it acts
-        instant = self.cfg.instant_sigmas * self.noise_std
+        instant = self.cfg.instant_sigmas * self.noise_std / projection
         w = self.window
         if f_meas - self.f_limit < self.cfg.guard_margin - instant:
             return Trigger("guard", f"measured margin {f_meas - self.f_limit:.3f} N in one "
                            f"reading, beyond {self.cfg.instant_sigmas:g} noise std-devs")
         if len(self._f) >= w:
             margin = sum(self._f) / w - self.f_limit
-            if margin < self.guard_level:
+            if margin < self.guard_level - (1.0 / projection - 1.0) * self.threshold:
                 return Trigger("guard", f"measured margin {margin:.3f} N (mean of {w}) below "
                                f"the guard {self.guard_level:+.3f} N")
         if assumption is not None:

@@ -103,6 +103,15 @@ class ArmController:
                                      -self.kd_posture * np.eye(nv)]) if self._same else None
         self._c_posture = self.kp_posture * self._q_posture
         self.curvature = 0.0  # c of the task [m/s^2]
+        self.axis_gain = 1.0  # G of the force axis (track)
+        self.projection = 1.0  # gamma of the reading (track)
+        self.guards: tuple[tuple[float, np.ndarray], ...] = ()
+        self.guarded = False  # a guard acted in the last torque()
+        #: what moved the task frame beyond the commanded acceleration (friction, the contact's
+        #: tangential force), estimated by the plant [m/s^2]; the guards count it
+        self.disturbance = np.zeros(3)
+        #: the guards' approach speed v_a [m/s], rate k [1/s] and gap tolerance g_0 [m]
+        self.approach_speed, self.guard_rate, self.guard_tolerance = 0.001, 20.0, 0.0
         self.set_task(np.array(normal_in_world, dtype=float), p_ref_in_world,
                       np.array(R_ref_in_world, dtype=float))
         self.a_task = np.zeros(6)
@@ -138,19 +147,29 @@ class ArmController:
         self.curvature = float(curvature)
 
     def track(self, normal_in_world: np.ndarray, pd_ref_in_world: np.ndarray,
-              R_ref_in_world: np.ndarray, curvature: float = 0.0) -> None:
+              R_ref_in_world: np.ndarray, curvature: float = 0.0, gain: float = 1.0,
+              projection: float = 1.0,
+              guards: tuple[tuple[float, np.ndarray], ...] = ()) -> None:
         """Follow a moving reference: this period's normal and reference of the 5 other axes.
 
         The same task as :meth:`set_task` with ``v_ref``, in fewer operations (the normal
-        changes every period): ``a_lin = g - (n . g + y + c) n`` with
-        ``g = kp (p_ref - p) + kd (v_ref - v_lin)``.
+        changes every period): ``a_lin = g - (n . g + (y + c) / G) n`` with
+        ``g = kp (p_ref - p) + kd (v_ref - v_lin)``, then the guards (:meth:`torque`).
 
         Args:
-            normal_in_world: the contact's outward unit normal (3,) (kept, not copied).
+            normal_in_world: the contact's outward unit normal (3,) (kept, not copied): the
+                force axis ``u`` of several parts (:func:`~robot_safety.workpiece.contact_axis`).
             pd_ref_in_world: ``kp p_ref + kd v_ref`` (3,) [m/s^2] of the reference position
                 [m] and velocity [m/s].
             R_ref_in_world: reference orientation (3, 3) (kept, not copied).
-            curvature: ``c = ndot . v`` of the path [m/s^2].
+            curvature: ``c`` [m/s^2]: what the axis's turning adds to the penetration's
+                acceleration.
+            gain: ``G``: the penetration's rate per unit of speed along ``-n`` (1 on one part).
+            projection: ``gamma``: the reading ``f_meas`` is the force along ``n`` divided by
+                it; the force fed forward along ``n`` is ``gamma f_meas``.
+            guards: ``(gap [m], normal)`` of the parts the tool does not touch: the tangential
+                task never runs into one faster than :attr:`approach_speed` plus
+                :attr:`guard_rate` times its gap beyond :attr:`guard_tolerance`.
         """
         if not self._tracking:
             self._A_task[:3] = 0.0
@@ -160,6 +179,9 @@ class ArmController:
         self._pd_ref = pd_ref_in_world
         self.R_ref_in_world = R_ref_in_world
         self.curvature = float(curvature)
+        self.axis_gain = float(gain)
+        self.projection = float(projection)
+        self.guards = guards
 
     def observe(self, q_m: np.ndarray, v_m: np.ndarray, z_m: np.ndarray) -> None:
         """The task frame's kinematics on the controller's model at the measured joints.
@@ -202,18 +224,51 @@ class ArmController:
         z[9] = y
         z[11:14] = pin.log3(self.R_ref_in_world @ self.R_in_world.T)  # orientation error
         a_task = self._A_task @ z  # P_t (kp (p_ref - p) - kd v) - y n, -kd omega + kp e_R
-        if self._tracking:  # the linear rows: g - (n . g + y) n
+        if self._tracking:  # the linear rows: g - (n . g + y / G) n, then the guards
             g = self._pd_ref - self._K_track @ z[0:6]
             n = self.normal_in_world
-            a_task[:3] = g - (float(n @ g) + y) * n
+            a_lin = g - (float(n @ g) + y / self.axis_gain) * n
+            self.guarded = self._guard(a_lin, n) if self.guards else False
+            a_task[:3] = a_lin
         self.a_task = a_task
         jac = self.jac
         qdd_posture = self.posture_acceleration()
         rhs = a_task - self.drift - jac @ qdd_posture
         qdd = qdd_posture + jac.T @ self._task_solve(jac, rhs)
         tau = pin.rnea(self.model, self.data, self._q_m, self._v_m, qdd)
-        tau += f_meas * (self._n6 @ jac)  # + J_lin^T (-F_hat)
+        tau += self.projection * f_meas * (self._n6 @ jac)  # + J_lin^T (-F_hat)
         return np.asarray(tau)
+
+    def _guard(self, a_lin: np.ndarray, n: np.ndarray) -> bool:
+        """Keep the tool from running into a part it does not touch; True if a guard acted.
+
+        For a part at gap ``g = d - r`` with normal ``m``, ``gdot = m . v`` and ``gddot ~ m . a``:
+        ``h = v_a + k max(g - g_0, 0) + m . v >= 0`` (the approach rate at most ``v_a`` plus
+        ``k`` per metre of gap beyond the tolerance ``g_0``) is kept by ``m . a >= -2 k h - k
+        m . v`` beyond ``g_0`` and ``m . a >= -2 k h`` within it (``hdot >= -2 k h``), the
+        missing acceleration added along the part of ``m`` normal to the force axis ``n``
+        (``a_lin`` in place): the force axis stays the filter's. The acceleration is the
+        realised one, ``a_lin`` plus :attr:`disturbance` (friction would otherwise stall the
+        tool at a gap). A part whose normal lies within 18 deg of ``n`` is left to it.
+        """
+        v = self.twist[:3]
+        k, acted = self.guard_rate, False
+        for gap, m in self.guards:
+            rate = float(m @ v)
+            beyond = gap - self.guard_tolerance
+            if beyond > 0.0:
+                h = self.approach_speed + k * beyond + rate
+                bound = -2.0 * k * h - k * rate
+            else:  # within the tolerance: the approach speed itself
+                bound = -2.0 * k * (self.approach_speed + rate)
+            short = bound - float(m @ (a_lin + self.disturbance))
+            if short > 0.0:
+                pm = m - float(m @ n) * n
+                q = float(pm @ pm)
+                if q > 0.1:
+                    a_lin += (short / q) * pm
+                    acted = True
+        return acted
 
     def posture_acceleration(self) -> np.ndarray:
         """``qdd_0 = kp_posture (q0 (-) q_m) - kd_posture v_m`` (nv,) at the observed state.

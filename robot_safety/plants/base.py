@@ -31,11 +31,21 @@ class AxisState:
         x: penetration along the inward normal [m] (``> 0`` is contact).
         xdot: penetration rate [m/s].
         f: normal contact force [N] (negative when pressing).
+        projection: 1 when the reading measures the axis's contact law at ``x``; below 1 the
+            reading is the force along the axis divided by it, an upper bound on several
+            contacts' summed force (a ball in a concave corner: its noise is ``1 /
+            projection`` times the sensor's, and a learning filter does not learn from it).
     """
 
     x: float
     xdot: float
     f: float
+    projection: float = 1.0
+
+    @property
+    def law_sample(self) -> bool:
+        """The reading is a sample of the contact law (``projection == 1``)."""
+        return self.projection == 1.0
 
     def __post_init__(self) -> None:
         """Refuse what is not a real number (NaN and infinities are states a guard flags)."""

@@ -26,6 +26,25 @@ at the closest point (so on a cylinder and around a box edge the normal turns wi
 ``xdot = -(n . v_c)``. The controller's model carries the tool as a known payload, and its task
 frame is the tool's centre ``c``.
 
+Several parts at once (a ball in the concave corner between a table and a plate's edge;
+:func:`~robot_safety.workpiece.contact_axis`): the force axis is the one of the SUM of the
+normal forces, ``x = sum_i x_i`` over the parts the ball touches, its gradient ``-G u`` (``u``
+the unit sum of their normals, ``G`` its length; one part: ``x = r - d``, ``u = n``, ``G = 1``,
+bit for bit), so the task asks ``u . a = -(y + c) / G``, feeds forward ``gamma f_meas`` along
+``u`` and reports ``xdot = -G u . v_c``. The wrist's reading along ``u`` divided by the
+projection ``gamma = min_i (n_i . u - mu sqrt(1 - (n_i . u)^2))`` (``mu =
+mujoco.path.friction_bound``) is never below the summed force, whatever the friction within
+that cone; within ``mujoco.path.crease_ramp`` of a part it does not touch yet, the reading is
+blended by the gap into the bound the corner will have (a bound at every weight), so that it
+meets it without a jump. Such readings carry ``AxisState.projection < 1``: the learning filters
+do not learn from them and the safeguard judges them by its guard alone. The parts the tool
+does not touch are guarded: the feed rate slows the path so that its reference runs into none
+faster than ``v_a + k max(g - g_0, 0)`` (``mujoco.path.approach_speed``, ``guard_rate`` and
+``part_tolerance`` plus ``crease_ramp``, ``g`` the gap to it), and the controller's guard
+(:meth:`~robot_safety.plants.arm_controller.ArmController.track`) keeps the tool's own
+approach there against the PD's lag and friction; in a corner the path moves at ``v_a`` until
+the ball is out of it (``guarded_steps`` counts the steps a guard acted).
+
 The task (``mujoco.path``; :mod:`robot_safety.paths`): the tool starts ``mujoco.start_gap``
 above the believed surface at ``mujoco.path.start``, its axis along the inward normal (inverse
 kinematics, unless ``arm.q0`` is given); the nominal force controller and the filter drive the
@@ -77,10 +96,13 @@ On ``panda_mj_press`` (k = 1e3) the impact gives 0.018 / 0.061 N. What remains: 
 velocity noise differenced (0.017 N RMS for the 0.2 kg tool, added to the sensor's noise in
 ``force_noise_std``); at a stiff impact the one-period lag of the differenced acceleration
 while the deceleration builds up; friction's tangential force where the believed and
-the true normal part; and at a concave corner, where the ball touches the table and the plate's
-edge at once, the TRUE force of the metrics (the SUM of the two normal forces, as MuJoCo's touch
-sensor reports it) is larger than any one-axis reading of the wrist: the force along the
-believed normal is what the sensor, the filter and the controller see.
+the true normal part. At a concave corner, where the ball touches the table and the plate's
+edge at once, the TRUE force of the metrics is the SUM of the two normal forces (as MuJoCo's
+touch sensor reports it); the table's "two contact points" row is the one-axis reading of the
+believed nearest part's normal. The reading along the corner's axis divided by its projection
+bounds that sum from above (over the corner steps of ``panda_mj_wipe``, friction 0.5 and a
+bound of 1.0: 0.09-0.37 N above it), at the price of reading up to ``1 / gamma`` (about 1.9
+there) times the sum.
 """
 
 from __future__ import annotations
@@ -110,10 +132,15 @@ from robot_safety.workpiece import (
     Assembly,
     Plane,
     Workpiece,
+    contact_axis,
     make_workpiece,
     rotation_from_rpy,
     workpiece_arrays,
 )
+
+#: Gain of the low-pass on the task's disturbance acceleration the guards count (a time
+#: constant of about 6 control periods) [-].
+DISTURBANCE_GAIN: float = 0.15
 
 #: A believed normal that turned further in one control period [rad] crossed a corner (a jump,
 #: not a curvature): no curvature is fed forward that period.
@@ -291,10 +318,12 @@ class MujocoArmWorld(ArmWorld):
         self._q, self._v = w.q, w.v
         self._p_tcp = w.tcp_position_in_world()
         self._c, v_c = w.tool_point_in_world()
-        d, n = self._surface.signed_distance(self._c)
+        axis = contact_axis(self._surface, self._c, self._radius)
+        n = axis.normal_in_world
         force = w.normal_force()
         self._n, self._contacts = n, force.contacts
-        self._state = AxisState(self._radius - d, -float(n @ v_c), -force.force)
+        rate = float(n @ v_c) if axis.gain == 1.0 else axis.gain * float(n @ v_c)
+        self._state = AxisState(axis.x, -rate, -force.force)
 
 
 class MujocoPlant(ArmPlant):
@@ -409,7 +438,7 @@ class MujocoPlant(ArmPlant):
                 f"{MAX_START_PENETRATION * 1e3:.1f} mm allowed): raise mujoco.start_gap (= "
                 f"{mc.start_gap} m) above contact.surface_offset (= {self._offset} m), or move "
                 f"mujoco.path.start / arm.q0")
-        self.controller = ArmController(
+        self.controller = controller = ArmController(
             model_hat, task_fid, axis_mass=ac.axis_mass, kp_pose=ac.kp_pose, kd_pose=ac.kd_pose,
             kp_posture=ac.kp_posture, kd_posture=ac.kd_posture, q_posture=q0,
             normal_in_world=n0, p_ref_in_world=c0, R_ref_in_world=R0)
@@ -439,6 +468,14 @@ class MujocoPlant(ArmPlant):
                          "shorten sim.dt by a factor of at least {factor}")
         self._path_kind = path.kind
         self._inv_dt = 1.0 / self.dt
+        controller.approach_speed, controller.guard_rate = pc.approach_speed, pc.guard_rate
+        # within the tolerance and the corner ramp the tool runs into a part at v_a
+        controller.guard_tolerance = pc.part_tolerance + pc.crease_ramp
+        self._friction_bound = pc.friction_bound
+        self._crease_ramp = pc.crease_ramp
+        # parts within this gap are guarded: where the path's speed could outrun the guard
+        self._lookahead = controller.guard_tolerance + 2.0 * pc.speed / pc.guard_rate + 0.001
+        self._speed_ref = np.linalg.norm(ref.velocity, axis=1)
         # the normal turns only on a curved part or around a box's edges
         self._curved = not all(isinstance(w, Plane) for w in parts)
         self.reset(np.random.default_rng(cfg.seed))
@@ -453,13 +490,16 @@ class MujocoPlant(ArmPlant):
         """
         self._k = 0
         self._k_path = 0  # the path's clock [steps]: paused while the filter holds
+        self._s_path = 0.0  # ... its fraction of a step: slowed by the guards' feed rate
+        self._feed = 1.0  # the feed rate of the last step [-]
+        self._guarded_steps = 0  # steps a guard held the tool back
+        self._g_last = self._normal_in_world.copy()
         self._holding = False
         self._tare_pending = True
         self._f_wrist = 0.0
         self._path_sq, self._path_steps, self._path_max = 0.0, 0, 0.0
         self._a_tool = np.zeros(3)  # the tool centre's acceleration estimate [m/s^2]
         self._n_axis = self._normal_in_world.copy()  # the normal the tool axis follows
-        self._n_last = self._normal_in_world.copy()
         self._axis_key = self._n_axis.tobytes()
         self._R_ref = self._R_start
         self._v_tool = np.zeros(3)
@@ -476,8 +516,16 @@ class MujocoPlant(ArmPlant):
         """
         self._k += 1
         if not self._holding:
-            self._k_path += 1
+            if self._feed == 1.0:
+                self._k_path += 1
+            else:  # slowed: the clock in fractions of a step
+                self._s_path += self._feed
+                whole = int(self._s_path)
+                self._k_path += whole
+                self._s_path -= whole
         super().step(u)
+        if self.controller.guarded:
+            self._guarded_steps += 1
 
     def extras(self) -> dict[str, np.ndarray]:
         """The TRUE state now: ``q``, ``v``, ``p_tcp``, and the task's signals.
@@ -522,6 +570,7 @@ class MujocoPlant(ArmPlant):
         return {**super().counters(), "path_error_rms_um": int(round(1e6 * rms)),
                 "path_error_max_um": int(round(1e6 * self._path_max)),
                 "path_error_steps": int(self._path_steps),
+                "guarded_steps": int(self._guarded_steps),
                 "mujoco_warnings": int(warnings)}
 
     # ------------------------------------------------------------------ internals
@@ -536,19 +585,39 @@ class MujocoPlant(ArmPlant):
         q_m, v_m = sensors.read_joints(world.q, world.v)
         controller.observe(q_m, v_m, sensors.z_m)
         c_hat, v_hat = controller.p_in_world, controller.twist[:3]
-        surface = self.believed_surface
-        d, n = surface.signed_distance(c_hat)
+        axis = contact_axis(self.believed_surface, c_hat, self._radius, self._lookahead,
+                            self._friction_bound, self._crease_ramp)
+        n, gain = axis.normal_in_world, axis.gain
         ref = self.reference
-        k = min(self._k_path, len(ref.t) - 1)
+        last = len(ref.t) - 1
+        k = min(self._k_path, last)
         c_ref = ref.centre[k]
-        # the normal's turn along the tool's motion: c = ndot . v, ndot by a backward
-        # difference of the believed normal (module docstring)
+        frac = self._s_path if k < last else 0.0
+        if frac:
+            c_ref = c_ref + frac * (ref.centre[k + 1] - c_ref)
+        # the feed rate: the path's reference runs into no part it does not touch faster
+        # than the guard admits at the tool's gap to it (module docstring)
+        feed = 1.0
+        if axis.clear and self._speed_ref[k] > 0.0:
+            v_ref = ref.velocity[k]
+            for gap, m in axis.clear:
+                approach = -float(m @ v_ref)
+                if approach > 0.0:
+                    admitted = controller.approach_speed + controller.guard_rate * max(
+                        gap - controller.guard_tolerance, 0.0)
+                    feed = min(feed, admitted / approach)
+        if gain != 1.0 and self._speed_ref[k] > 0.0:  # in a corner: out of it at v_a
+            feed = min(feed, controller.approach_speed / self._speed_ref[k])
+        self._feed = feed
+        # the axis's turn along the tool's motion: c = gdot . v with g = G n the gradient of
+        # the penetration, by a backward difference (module docstring)
+        grad = n if gain == 1.0 else gain * n
         curvature = 0.0
         if self._curved:
-            dn = n - self._n_last
+            dn = grad - self._g_last
             if float(dn @ dn) < MAX_NORMAL_STEP**2:  # else a corner: no curvature to feed
                 curvature = float(dn @ v_hat) * self._inv_dt
-        self._n_last = n
+        self._g_last = grad
         # the tool axis follows the believed normal at the tool, low-passed
         m = self._n_axis + self._axis_gain * (n - self._n_axis)
         m /= math.sqrt(float(m @ m))
@@ -557,8 +626,12 @@ class MujocoPlant(ArmPlant):
             self._R_ref, self._axis_key = turn_tool_axis(self._R_start, -m), key
         self._n_axis = m
         # held: the reference stays where it is, at rest (no velocity feed-forward)
-        pd_ref = self._kp_ref[k] if self._holding else self._pd_ref[k]
-        controller.track(n, pd_ref, self._R_ref, curvature)
+        if frac or feed < 1.0:
+            kp, kd = controller.kp_pose, controller.kd_pose
+            pd_ref = kp * c_ref + (0.0 if self._holding else kd * feed) * ref.velocity[k]
+        else:
+            pd_ref = self._kp_ref[k] if self._holding else self._pd_ref[k]
+        controller.track(n, pd_ref, self._R_ref, curvature, gain, axis.projection, axis.clear)
         R_hat = controller.R_in_world
         reading = world.ft_force()
         if self._tare_pending:  # at rest in free space: the episode's first sample
@@ -570,10 +643,25 @@ class MujocoPlant(ArmPlant):
             self._a_tool += self._accel_gain * ((v_hat - self._v_tool) * self._inv_dt
                                                 - self._a_tool)
         self._v_tool = v_hat  # a view of this period's own twist
-        self._f_wrist = self.wrist.normal_force(reading, R_hat, self._a_tool, n)
-        f_meas = sensors.read_force(self._f_wrist)
+        if axis.clear:  # the guards' disturbance: realised less commanded, low-passed
+            controller.disturbance += DISTURBANCE_GAIN * (
+                self._a_tool - controller.a_task[:3] - controller.disturbance)
+        else:
+            controller.disturbance[:] = 0.0
+        f_wrist = self.wrist.normal_force(reading, R_hat, self._a_tool, n)
+        projection = axis.projection
+        # along the axis of several parts: the bound on their summed force
+        if projection != 1.0:
+            f_wrist /= projection
+        if axis.ahead is not None:  # a corner ahead: blended into its bound, no jump at it
+            u_j, gamma_j, w = axis.ahead
+            f_j = self.wrist.normal_force(reading, R_hat, self._a_tool, u_j) / gamma_j
+            f_wrist += w * (f_j - f_wrist)
+            projection = 1.0 / ((1.0 - w) / projection + w / gamma_j)
+        self._f_wrist = f_wrist
+        f_meas = sensors.read_force(f_wrist)
         self._f_meas = f_meas
-        self._meas = AxisState(self._radius - d, -float(n @ controller.twist[:3]), f_meas)
+        self._meas = AxisState(axis.x, -float(grad @ controller.twist[:3]), f_meas, projection)
         # the tangential error of the TRUE tool centre from the reference
         n_ref = ref.normal[k]
         e = c_ref - world.contact_point_in_world

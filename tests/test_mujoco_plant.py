@@ -54,6 +54,8 @@ def test_config_errors_name_their_keys() -> None:
     with pytest.raises(ConfigError, match=r"contact\.true\.law: 'hunt_crossley' does not apply"):
         make_plant(load_config("panda_mj_press", ["contact.true.law=\"hunt_crossley\"",
                                                   "contact.true.n=1.2"]))
+    with pytest.raises(ConfigError, match=r"mujoco\.tool\.shape: a 'disc' tool with mujoco\.box"):
+        make_plant(load_config("panda_mj_wipe", ["mujoco.tool.shape=\"disc\""]))
     with pytest.raises(ConfigError, match=r"mujoco: no workpiece"):
         make_plant(load_config("panda_mj_press", ["mujoco.plane.enabled=false"]))
     with pytest.raises(ConfigError, match=r"arm\.plane: does not apply to plant = 'mujoco'"):

@@ -407,7 +407,8 @@ class MujocoToolConfig:
     """The tool on the contact frame (its z axis into the part) in the MuJoCo world."""
 
     shape: str = _f("sphere", choices=("sphere", "disc"), doc="a ball tip whose lowest point is "
-                    "the TCP, or a flat disc whose face is centred at the TCP")
+                    "the TCP, or a flat disc whose face is centred at the TCP (not with "
+                    "mujoco.box: its rim meets the edges unseen)")
     radius: float = _f(0.01, doc="ball or disc radius [m]", gt=0.0, le=0.2)
     thickness: float = _f(0.005, doc="disc thickness along the tool axis [m]", gt=0.0, le=0.2)
     mass: float = _f(0.2, doc="tool mass [kg] (a solid of its shape; the wrist sensor weighs it, "

@@ -366,6 +366,14 @@ class MujocoPlant(ArmPlant):
         sizes = {"radius": mc.tool.radius}
         if mc.tool.shape == "disc":
             sizes["thickness"] = mc.tool.thickness
+            if mc.box.enabled:
+                # measured: a disc wiped over a plate's edge passed the limit by 9-40 N
+                raise ConfigError(
+                    "mujoco.tool.shape: a 'disc' tool with mujoco.box.enabled = true: the "
+                    "controller models a disc by its face's centre, and its rim meets the "
+                    "box's edges where that model does not see it (its contact points and "
+                    "stiffness change there); use shape = 'sphere' for a path over edges, or "
+                    "disable the box")
         tool = make_tool(mc.tool.shape, "mujoco.tool.shape", **sizes)
         radius, point_in_tool = tool.reach, tool.reference_point_in_tool
         self.tool = tool

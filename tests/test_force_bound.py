@@ -348,6 +348,36 @@ def test_readings_of_several_contacts_and_the_rate_cap_are_reported_as_assumptio
     assert corner.held is False and "2 readings" in corner.detail and "0.530" in corner.detail
 
 
+@pytest.mark.parametrize("factor, held", [(1.0, True), (3.0, False)])
+def test_the_tare_checks_the_sensors_noise_against_what_was_declared(factor, held):
+    """At rest in free space the tare's readings test the declared noise (their differences'
+    median absolute deviation, beyond twice it): a sensor three times noisier than
+    declared fails it, and from then on the filter and its safeguard count the measured
+    std-dev; one as declared passes and changes nothing, also with a drift and a spike."""
+    cfg = fb_cfg()
+    sigma = 0.02
+    filt = make_filter("gpcbf", cfg, mass=1.0, force_noise_std=sigma)
+    assert filt.tare_steps == 50
+    level = filt.safeguard.guard_level
+    rng = np.random.default_rng(11)
+    readings = factor * sigma * rng.standard_normal(60) + 0.3  # a 0.3 N offset, tared away
+    readings += np.linspace(0.0, 0.1, 60)  # settling: 0.1 N of drift over the tare
+    readings[20] += 3.0  # one spike
+    for f in readings:
+        filt.filter(AxisState(-0.004, 0.0, float(f)), u_nom=0.0)
+    entry = {a.name: a for a in filt.assumptions()}["force sensor noise as declared"]
+    assert entry.held is held and filt.tared
+    assert filt.tare_noise_std == pytest.approx(factor * sigma, rel=0.3)
+    if held:
+        assert filt.force_noise_std == sigma and filt.safeguard.guard_level == level
+    else:
+        assert filt.force_noise_std == pytest.approx(filt.tare_noise_std)
+        assert filt.safeguard.noise_std == filt.force_noise_std
+        assert filt.safeguard.guard_level < level  # a certified filter's guard: further out
+    filt.reset_episode()  # kept over the episodes
+    assert filt.force_noise_std == (sigma if held else pytest.approx(filt.tare_noise_std))
+
+
 def test_learning_adds_data_and_reports_the_cap():
     cfg = fb_cfg(force_bound={"max_points": 30, "points_per_episode": 20})
     filt = make_filter("gpracbf", cfg, mass=1.0)

@@ -93,6 +93,11 @@ ONSET_SD_RATIO: float = 2.0
 #: Factor on the bound's steepest slope that the measured rate cap takes as the force's.
 SLOPE_FACTOR: float = 2.0
 
+#: The tare's noise estimate beyond this many times the declared std-dev fails the check [-].
+#: From 49 differences of white noise the estimate's relative std-dev is 0.18 and it exceeds
+#: 1.5 in 0.65 % of tares, 2 in 5e-6 (200,000 simulated tares): 2 is no false alarm in a study.
+NOISE_TEST_FACTOR: float = 2.0
+
 #: The mode recorded for a step whose reading is no sample of the contact law
 #: (``AxisState.law_sample`` False: a bound on several contacts' summed force): neither a force
 #: nor an acceleration sample is taken from it.
@@ -361,6 +366,10 @@ class ForceBoundFilter(SafetyFilter):
         self.theta_box = theta_box
         self.adaptive = theta_box is not None
         self.force_noise_std = float(force_noise_std)
+        # the declared noise; the tare's measured std-dev, the tares that found more
+        self.declared_noise_std = self.force_noise_std
+        self.tare_noise_std: float | None = None
+        self.noise_events = 0
         self.force_amplitudes = (cfg.amplitude[0], cfg.amplitude[1])
         self.accel_amplitudes = (cfg.accel_amplitude[0], cfg.accel_amplitude[1])
         self.force_gp = VaryingCoefficientGP(np.array(cfg.length_scales), self.force_amplitudes,
@@ -384,6 +393,7 @@ class ForceBoundFilter(SafetyFilter):
         self._estimates: dict[str, object] = {}
         # the tare of the current episode
         self._tare_sum, self._tare_n, self.bias = 0.0, 0, 0.0
+        self._tare_values: list[float] = []
         self.tare_history: list[float | None] = []
         # free-space readings (x' < 0) for the surface check
         self._free: deque[float] = deque(maxlen=10)
@@ -595,6 +605,7 @@ class ForceBoundFilter(SafetyFilter):
         super().reset_episode()
         self._settle()
         self._tare_sum, self._tare_n, self.bias = 0.0, 0, 0.0
+        self._tare_values = []
         self._free.clear()
         self._episode.clear()
         self._learned_upto = 0
@@ -614,14 +625,40 @@ class ForceBoundFilter(SafetyFilter):
         if self._tare_n < self.tare_steps:
             if meas.x + self.shift < -3.0 * self.sigma_x and math.isfinite(meas.f):
                 self._tare_sum += meas.f
+                self._tare_values.append(meas.f)
                 self._tare_n += 1
                 if self._tare_n == self.tare_steps:
                     self.bias = self._tare_sum / self._tare_n
+                    self._check_noise()
             if self._tare_n < self.tare_steps:
                 return meas
         if self.bias == 0.0:
             return meas
         return AxisState(meas.x, meas.xdot, meas.f - self.bias, meas.projection)
+
+    def _check_noise(self) -> None:
+        """The tare's readings against the declared noise (:data:`NOISE_TEST_FACTOR`).
+
+        At rest in free space the std-dev of the readings is estimated from their successive
+        differences by the median absolute deviation, ``1.4826 MAD(diff) / sqrt(2)``: a slow
+        drift of the tare (the arm settling) and a fault's rare spikes do not count, white
+        noise does. Beyond :data:`NOISE_TEST_FACTOR` times the declared std-dev the sensor is
+        noisier than declared: from then on the filter and its safeguard count the measured
+        std-dev (the residual GP's sample noise stays as built).
+        """
+        values = np.asarray(self._tare_values, dtype=float)
+        self._tare_values = []
+        if len(values) < 3:
+            return
+        diff = np.diff(values)
+        std = float(1.4826 * np.median(np.abs(diff - np.median(diff))) / math.sqrt(2.0))
+        self.tare_noise_std = std
+        if std > NOISE_TEST_FACTOR * self.declared_noise_std:
+            self.noise_events += 1
+            if std > self.force_noise_std:
+                self.force_noise_std = std
+                if self.safeguard is not None:
+                    self.safeguard.set_noise(std)
 
     def taring(self, x: float) -> bool:
         """The tare is pending and possible at ``x'``: the tool waits in free space."""
@@ -1212,6 +1249,17 @@ class ForceBoundFilter(SafetyFilter):
             f"{self.damping:.3g} (accepted up to {self.cfg.damping_bound:g})",
             f"alpha_1 = {self.alpha1:.3g} 1/s for a damping of {self.damping:.3g} N s/m"
             + ("" if self.damping_ok else "; the filter holds instead of pressing")))
+        if self.tare_noise_std is None:
+            out.append(Assumption(
+                "force sensor noise as declared", None, "no tare: no free-space samples",
+                "the declared std-dev is used"))
+        else:
+            out.append(Assumption(
+                "force sensor noise as declared", self.noise_events == 0,
+                f"the last tare's readings {self.tare_noise_std:.4g} N std-dev (declared "
+                f"{self.declared_noise_std:.4g} N); {self.noise_events} tares beyond "
+                f"{NOISE_TEST_FACTOR:g} times it",
+                f"the filter and its safeguard count {self.force_noise_std:.4g} N"))
         tares = [t for t in self.tare_history if t is not None]
         out.append(Assumption(
             "force sensor unbiased", None if not tares else True,

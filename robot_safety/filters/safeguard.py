@@ -138,9 +138,7 @@ class Safeguard:
         self.cfg = cfg
         self.f_limit, self.mass, self.certified = float(f_limit), float(mass), certified
         self.window = cfg.window
-        self.noise_std = float(force_noise_std)
-        self.threshold = cfg.sigmas * force_noise_std / math.sqrt(cfg.window)
-        self.guard_level = cfg.guard_margin + (-self.threshold if certified else self.threshold)
+        self.set_noise(force_noise_std)
         self.u_retract = cfg.retract_authority * float(u_min)
         self.f_release = cfg.release_fraction * self.f_limit
         self.sensor = sensor
@@ -165,6 +163,14 @@ class Safeguard:
         self.resumes = 0
         if self.sensor is not None:
             self.sensor.reset(0.0)
+
+    def set_noise(self, force_noise_std: float) -> None:
+        """The force sensor's noise std-dev [N] the tests' thresholds are counted in."""
+        cfg = self.cfg
+        self.noise_std = float(force_noise_std)
+        self.threshold = cfg.sigmas * self.noise_std / math.sqrt(cfg.window)
+        self.guard_level = cfg.guard_margin + (-self.threshold if self.certified
+                                               else self.threshold)
 
     @property
     def f_mean(self) -> float:

@@ -367,7 +367,8 @@ def test_the_tare_checks_the_sensors_noise_against_what_was_declared(factor, hel
         filt.filter(AxisState(-0.004, 0.0, float(f)), u_nom=0.0)
     entry = {a.name: a for a in filt.assumptions()}["force sensor noise as declared"]
     assert entry.held is held and filt.tared
-    assert filt.tare_noise_std == pytest.approx(factor * sigma, rel=0.3)
+    # the estimate's relative std-dev from 50 readings is 0.16: within three of them
+    assert filt.tare_noise_std == pytest.approx(factor * sigma, rel=0.5)
     if held:
         assert filt.force_noise_std == sigma and filt.safeguard.guard_level == level
     else:

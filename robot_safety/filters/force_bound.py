@@ -94,8 +94,8 @@ ONSET_SD_RATIO: float = 2.0
 SLOPE_FACTOR: float = 2.0
 
 #: The tare's noise estimate beyond this many times the declared std-dev fails the check [-].
-#: From 49 differences of white noise the estimate's relative std-dev is 0.18 and it exceeds
-#: 1.5 in 0.65 % of tares, 2 in 5e-6 (200,000 simulated tares): 2 is no false alarm in a study.
+#: From 50 readings of white noise the estimate's relative std-dev is 0.16 and it exceeds 1.5
+#: in 0.16 % of tares, 1.75 and 2 in none of 50,000 simulated ones.
 NOISE_TEST_FACTOR: float = 2.0
 
 #: The mode recorded for a step whose reading is no sample of the contact law
@@ -639,10 +639,12 @@ class ForceBoundFilter(SafetyFilter):
     def _check_noise(self) -> None:
         """The tare's readings against the declared noise (:data:`NOISE_TEST_FACTOR`).
 
-        At rest in free space the std-dev of the readings is estimated from their successive
-        differences by the median absolute deviation, ``1.4826 MAD(diff) / sqrt(2)``: a slow
-        drift of the tare (the arm settling) and a fault's rare spikes do not count, white
-        noise does. Beyond :data:`NOISE_TEST_FACTOR` times the declared std-dev the sensor is
+        At rest in free space the std-dev of the readings is estimated by the median absolute
+        deviation of their residuals from a line (its slope between the two halves' medians),
+        ``1.4826 MAD``: a slow drift of the
+        tare (the arm settling) and a fault's rare spikes do not count; white noise and the
+        inertia compensation's differenced velocity noise (whose successive differences would
+        overstate it) do. Beyond :data:`NOISE_TEST_FACTOR` times the declared std-dev the sensor is
         noisier than declared: from then on the filter and its safeguard count the measured
         std-dev (the residual GP's sample noise stays as built).
         """
@@ -650,8 +652,13 @@ class ForceBoundFilter(SafetyFilter):
         self._tare_values = []
         if len(values) < 3:
             return
-        diff = np.diff(values)
-        std = float(1.4826 * np.median(np.abs(diff - np.median(diff))) / math.sqrt(2.0))
+        # a robust line: the slope between the two halves' medians (a spike moves neither)
+        half = len(values) // 2
+        t = np.arange(len(values), dtype=float)
+        slope = ((np.median(values[half:]) - np.median(values[:half]))
+                 / (np.median(t[half:]) - np.median(t[:half])))
+        residual = values - slope * t
+        std = float(1.4826 * np.median(np.abs(residual - np.median(residual))))
         self.tare_noise_std = std
         if std > NOISE_TEST_FACTOR * self.declared_noise_std:
             self.noise_events += 1

@@ -460,50 +460,61 @@ def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: floa
         friction: the largest friction coefficient ``mu`` the contacts may have [-].
         ramp: a part not touched yet within this gap [m] is a corner ahead (``ahead``).
     """
-    parts = workpiece.parts if isinstance(workpiece, Assembly) else (workpiece,)
-    found = [w.signed_distance(centre_in_world) for w in parts]
-    if len(found) == 1:
-        d, n = found[0]
+    if not isinstance(workpiece, Assembly):
+        d, n = workpiece.signed_distance(centre_in_world)
         return ContactAxis(radius - d, n, 1.0, 1.0, ())
-    xs = [radius - sd.distance for sd in found]
-    touching = [i for i, x in enumerate(xs) if x > 0.0]
-    deepest = max(range(len(xs)), key=xs.__getitem__)
-    if len(touching) > 1:
-        g = np.sum([found[i].normal_in_world for i in touching], axis=0)
-        gain = float(np.linalg.norm(g))
-        if gain >= MIN_AXIS_GAIN:
-            u, x = g / gain, float(sum(xs[i] for i in touching))
-        else:
-            touching, gain = [deepest], 1.0
-            u, x = found[deepest].normal_in_world, xs[deepest]
-    else:
-        touching, gain = [deepest], 1.0
-        u, x = found[deepest].normal_in_world, xs[deepest]
-    gamma = 1.0
+    found, xs = [], []
+    deepest, n_touching, deepest_x = 0, 0, -math.inf
+    for w in workpiece.parts:  # the first deepest part is the assembly's nearest
+        sd = w.signed_distance(centre_in_world)
+        xi = radius - sd.distance
+        if xi > deepest_x:
+            deepest, deepest_x = len(xs), xi
+        if xi > 0.0:
+            n_touching += 1
+        found.append(sd)
+        xs.append(xi)
+    if n_touching <= 1 and lookahead <= 0.0:
+        return ContactAxis(deepest_x, found[deepest].normal_in_world, 1.0, 1.0, ())
+    touching = [deepest]
+    u, x, gain, gamma = found[deepest].normal_in_world, deepest_x, 1.0, 1.0
+    if n_touching > 1:
+        several = [i for i, xi in enumerate(xs) if xi > 0.0]
+        g = found[several[0]].normal_in_world + found[several[1]].normal_in_world
+        for i in several[2:]:
+            g = g + found[i].normal_in_world
+        norm = math.sqrt(float(g @ g))
+        if norm >= MIN_AXIS_GAIN:
+            touching, gain = several, norm
+            u, x = g / norm, float(sum(xs[i] for i in several))
+            for i in several:
+                c = float(found[i].normal_in_world @ u)
+                c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
+                gamma = min(gamma, max(c, MIN_PROJECTION))
+    if lookahead <= 0.0:
+        return ContactAxis(x, u, gain, gamma, ())
     clear = []
     ahead: tuple[np.ndarray, float, float] | None = None
     for i, (sd, xi) in enumerate(zip(found, xs, strict=True)):
-        if i in touching:
-            if len(touching) > 1:
-                c = float(sd.normal_in_world @ u)
-                c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
-                gamma = min(gamma, max(c, MIN_PROJECTION))
-        elif -xi < lookahead:
-            clear.append((-xi, sd.normal_in_world))
-            w = 1.0 + xi / ramp if ramp > 0.0 else 0.0
-            if w > 0.0 and xs[deepest] > 0.0 and (ahead is None or w > ahead[2]):
-                # a corner ahead of a tool in contact: the axis and projection it will have
-                normals = [found[t].normal_in_world for t in touching] + [sd.normal_in_world]
-                g_j = np.sum(normals, axis=0)
-                norm = float(np.linalg.norm(g_j))
-                if norm >= MIN_AXIS_GAIN:
-                    u_j = g_j / norm
-                    gamma_j = 1.0
-                    for m in normals:
-                        c = float(m @ u_j)
-                        c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
-                        gamma_j = min(gamma_j, max(c, MIN_PROJECTION))
-                    ahead = (u_j, gamma_j, w)
+        if i in touching or not -xi < lookahead:
+            continue
+        clear.append((-xi, sd.normal_in_world))
+        w = 1.0 + xi / ramp if ramp > 0.0 else 0.0
+        if w > 0.0 and xs[deepest] > 0.0 and (ahead is None or w > ahead[2]):
+            # a corner ahead of a tool in contact: the axis and projection it will have
+            normals = [found[t].normal_in_world for t in touching] + [sd.normal_in_world]
+            g_j = normals[0] + normals[1]
+            for m in normals[2:]:
+                g_j = g_j + m
+            norm = math.sqrt(float(g_j @ g_j))
+            if norm >= MIN_AXIS_GAIN:
+                u_j = g_j / norm
+                gamma_j = 1.0
+                for m in normals:
+                    c = float(m @ u_j)
+                    c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
+                    gamma_j = min(gamma_j, max(c, MIN_PROJECTION))
+                ahead = (u_j, gamma_j, w)
     return ContactAxis(x, u, gain, gamma, tuple(clear), ahead)
 
 

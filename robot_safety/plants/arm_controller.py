@@ -253,6 +253,7 @@ class ArmController:
         """
         v = self.twist[:3]
         k, acted = self.guard_rate, False
+        a_real = a_lin + self.disturbance
         for gap, m in self.guards:
             rate = float(m @ v)
             beyond = gap - self.guard_tolerance
@@ -261,12 +262,13 @@ class ArmController:
                 bound = -2.0 * k * h - k * rate
             else:  # within the tolerance: the approach speed itself
                 bound = -2.0 * k * (self.approach_speed + rate)
-            short = bound - float(m @ (a_lin + self.disturbance))
+            short = bound - float(m @ a_real)
             if short > 0.0:
                 pm = m - float(m @ n) * n
                 q = float(pm @ pm)
                 if q > 0.1:
                     a_lin += (short / q) * pm
+                    a_real = a_lin + self.disturbance
                     acted = True
         return acted
 

@@ -501,6 +501,7 @@ class MujocoPlant(ArmPlant):
         self._s_path = 0.0  # ... its fraction of a step: slowed by the guards' feed rate
         self._feed = 1.0  # the feed rate of the last step [-]
         self._guarded_steps = 0  # steps a guard held the tool back
+        self._disturbed = True  # the guards' disturbance estimate may be nonzero
         self._g_last = self._normal_in_world.copy()
         self._holding = False
         self._tare_pending = True
@@ -654,8 +655,10 @@ class MujocoPlant(ArmPlant):
         if axis.clear:  # the guards' disturbance: realised less commanded, low-passed
             controller.disturbance += DISTURBANCE_GAIN * (
                 self._a_tool - controller.a_task[:3] - controller.disturbance)
-        else:
+            self._disturbed = True
+        elif self._disturbed:
             controller.disturbance[:] = 0.0
+            self._disturbed = False
         f_wrist = self.wrist.normal_force(reading, R_hat, self._a_tool, n)
         projection = axis.projection
         # along the axis of several parts: the bound on their summed force

@@ -463,10 +463,11 @@ def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: floa
     if not isinstance(workpiece, Assembly):
         d, n = workpiece.signed_distance(centre_in_world)
         return ContactAxis(radius - d, n, 1.0, 1.0, ())
-    found, xs = [], []
+    found: list[SurfaceDistance] = []
+    xs: list[float] = []
     deepest, n_touching, deepest_x = 0, 0, -math.inf
-    for w in workpiece.parts:  # the first deepest part is the assembly's nearest
-        sd = w.signed_distance(centre_in_world)
+    for part in workpiece.parts:  # the first deepest part is the assembly's nearest
+        sd = part.signed_distance(centre_in_world)
         xi = radius - sd.distance
         if xi > deepest_x:
             deepest, deepest_x = len(xs), xi

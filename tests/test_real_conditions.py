@@ -102,9 +102,14 @@ def test_a_bias_is_tared_in_free_space_and_reported(bias):
     assert float(np.max(tr.x_true[:50] - tr.x_true[0])) <= 1e-9
     assert np.all(np.isnan(tr.f_bound[:49]))  # the 50th reading completes the tare
     assert not np.any(tr.fallback), "the safeguard fell back on the untared reading"
+    # the episode under way (or the reported one, never handed to end_episode) is counted
+    held = {a.name: (a.held, a.detail) for a in filt.assumptions()}
+    assert held["force sensor unbiased"][0] is True and "in 1 of 1 episodes" in held[
+        "force sensor unbiased"][1]
     filt.end_episode([], cfg.sim.dt, np.random.default_rng(0))
     held = {a.name: (a.held, a.detail) for a in filt.assumptions()}
     assert held["force sensor unbiased"][0] is True
+    assert "in 1 of 1 episodes" in held["force sensor unbiased"][1]  # not twice
 
 
 def test_a_start_in_contact_cannot_be_tared_and_says_so():

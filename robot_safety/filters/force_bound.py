@@ -395,6 +395,7 @@ class ForceBoundFilter(SafetyFilter):
         self._tare_sum, self._tare_n, self.bias = 0.0, 0, 0.0
         self._tare_values: list[float] = []
         self.tare_history: list[float | None] = []
+        self._tare_logged = False  # the current episode's tare is in tare_history
         # free-space readings (x' < 0) for the surface check
         self._free: deque[float] = deque(maxlen=10)
         self.surface_events = 0
@@ -606,6 +607,7 @@ class ForceBoundFilter(SafetyFilter):
         self._settle()
         self._tare_sum, self._tare_n, self.bias = 0.0, 0, 0.0
         self._tare_values = []
+        self._tare_logged = False
         self._free.clear()
         self._episode.clear()
         self._learned_upto = 0
@@ -1119,6 +1121,7 @@ class ForceBoundFilter(SafetyFilter):
             records = records[self._learned_upto:]
         self._learned_upto = len(self._episode)
         self.tare_history.append(self.bias if self.tared else None)
+        self._tare_logged = True
         if not records:
             return {"gp_points_added": 0, "learning_status": self.learning_status}
         S_all = np.array([r.s_meas for r in records]).reshape(-1, 2)
@@ -1267,10 +1270,13 @@ class ForceBoundFilter(SafetyFilter):
                 f"{self.declared_noise_std:.4g} N); {self.noise_events} tares beyond "
                 f"{NOISE_TEST_FACTOR:g} times it",
                 f"the filter and its safeguard count {self.force_noise_std:.4g} N"))
-        tares = [t for t in self.tare_history if t is not None]
+        history = list(self.tare_history)
+        if self._episode and not self._tare_logged:  # the episode under way (or reported)
+            history.append(self.bias if self.tared else None)
+        tares = [t for t in history if t is not None]
         out.append(Assumption(
             "force sensor unbiased", None if not tares else True,
-            f"tared in free space in {len(tares)} of {len(self.tare_history)} episodes"
+            f"tared in free space in {len(tares)} of {len(history)} episodes"
             + (f", bias {tares[-1]:+.4f} N" if tares else ""),
             "the tare is subtracted from every reading" if tares else
             "not checked: no free-space samples at the start (give the start a gap)"))

@@ -201,3 +201,13 @@ def test_a_reading_that_bounds_several_contacts_contradicts_nothing_but_is_guard
     # ... while 2 N beyond the limit is, whatever the projection
     hit = guard().trigger(F_LIMIT - 2.0, -6.0, None, 0.0, 0.5)
     assert hit is not None and hit.kind == "guard"
+    # the window's guard widens its own way: a certified filter's further beyond the limit, a
+    # paper filter's (which acts before the limit) further inside it
+    for certified, sign in [(True, -1.0), (False, 1.0)]:
+        g = guard(certified)
+        at = F_LIMIT + g.cfg.guard_margin + sign * 1.5 * g.threshold  # 1.5 thresholds out
+        hits = [g.trigger(at, math.nan, None, 0.0, 0.5) for _ in range(10)]
+        assert (hits[-1] is not None) == (not certified)
+        g = guard(certified)
+        hits = [g.trigger(at, math.nan, None, 0.0, 1.0) for _ in range(10)]
+        assert (hits[-1] is not None) == certified

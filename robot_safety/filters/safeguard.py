@@ -224,9 +224,13 @@ class Safeguard:
                            f"reading, beyond {self.cfg.instant_sigmas:g} noise std-devs")
         if len(self._f) >= w:
             margin = sum(self._f) / w - self.f_limit
-            if margin < self.guard_level - (1.0 / projection - 1.0) * self.threshold:
+            level = self.guard_level
+            if projection != 1.0:  # the threshold widened as the reading's noise, its own way
+                level = self.cfg.guard_margin + (
+                    -self.threshold if self.certified else self.threshold) / projection
+            if margin < level:
                 return Trigger("guard", f"measured margin {margin:.3f} N (mean of {w}) below "
-                               f"the guard {self.guard_level:+.3f} N")
+                               f"the guard {level:+.3f} N")
         if assumption is not None:
             return Trigger("assumption", assumption)
         widen = math.sqrt(1.0 + (bound_noise / self.noise_std) ** 2) if self.noise_std else 1.0

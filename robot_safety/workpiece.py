@@ -436,6 +436,27 @@ class ContactAxis(NamedTuple):
     ahead: tuple[np.ndarray, float, float] | None = None
 
 
+def _corner_axis(normals: list[np.ndarray], friction: float,
+                 ) -> tuple[np.ndarray, float, float] | None:
+    """The axis, gain and projection ``(u, G, gamma)`` of several parts' normals.
+
+    As in :func:`contact_axis`; None where ``G`` is below :data:`MIN_AXIS_GAIN`.
+    """
+    g = normals[0] + normals[1]
+    for m in normals[2:]:
+        g = g + m
+    norm = math.sqrt(float(g @ g))
+    if norm < MIN_AXIS_GAIN:
+        return None
+    u = g / norm
+    gamma = 1.0
+    for m in normals:
+        c = float(m @ u)
+        c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
+        gamma = min(gamma, max(c, MIN_PROJECTION))
+    return u, norm, gamma
+
+
 def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: float,
                  lookahead: float = 0.0, friction: float = 0.0, ramp: float = 0.0
                  ) -> ContactAxis:
@@ -461,8 +482,8 @@ def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: floa
         ramp: a part not touched yet within this gap [m] is a corner ahead (``ahead``).
     """
     if not isinstance(workpiece, Assembly):
-        d, n = workpiece.signed_distance(centre_in_world)
-        return ContactAxis(radius - d, n, 1.0, 1.0, ())
+        pen = sphere_penetration(workpiece, centre_in_world, radius)
+        return ContactAxis(pen.x, pen.normal_in_world, 1.0, 1.0, ())
     found: list[SurfaceDistance] = []
     xs: list[float] = []
     deepest, n_touching, deepest_x = 0, 0, -math.inf
@@ -481,17 +502,11 @@ def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: floa
     u, x, gain, gamma = found[deepest].normal_in_world, deepest_x, 1.0, 1.0
     if n_touching > 1:
         several = [i for i, xi in enumerate(xs) if xi > 0.0]
-        g = found[several[0]].normal_in_world + found[several[1]].normal_in_world
-        for i in several[2:]:
-            g = g + found[i].normal_in_world
-        norm = math.sqrt(float(g @ g))
-        if norm >= MIN_AXIS_GAIN:
-            touching, gain = several, norm
-            u, x = g / norm, float(sum(xs[i] for i in several))
-            for i in several:
-                c = float(found[i].normal_in_world @ u)
-                c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
-                gamma = min(gamma, max(c, MIN_PROJECTION))
+        corner = _corner_axis([found[i].normal_in_world for i in several], friction)
+        if corner is not None:
+            touching = several
+            u, gain, gamma = corner
+            x = float(sum(xs[i] for i in several))
     if lookahead <= 0.0:
         return ContactAxis(x, u, gain, gamma, ())
     clear = []
@@ -501,21 +516,12 @@ def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: floa
             continue
         clear.append((-xi, sd.normal_in_world))
         w = 1.0 + xi / ramp if ramp > 0.0 else 0.0
-        if w > 0.0 and xs[deepest] > 0.0 and (ahead is None or w > ahead[2]):
+        if w > 0.0 and deepest_x > 0.0 and (ahead is None or w > ahead[2]):
             # a corner ahead of a tool in contact: the axis and projection it will have
-            normals = [found[t].normal_in_world for t in touching] + [sd.normal_in_world]
-            g_j = normals[0] + normals[1]
-            for m in normals[2:]:
-                g_j = g_j + m
-            norm = math.sqrt(float(g_j @ g_j))
-            if norm >= MIN_AXIS_GAIN:
-                u_j = g_j / norm
-                gamma_j = 1.0
-                for m in normals:
-                    c = float(m @ u_j)
-                    c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
-                    gamma_j = min(gamma_j, max(c, MIN_PROJECTION))
-                ahead = (u_j, gamma_j, w)
+            corner = _corner_axis([found[t].normal_in_world for t in touching]
+                                  + [sd.normal_in_world], friction)
+            if corner is not None:
+                ahead = (corner[0], corner[2], w)
     return ContactAxis(x, u, gain, gamma, tuple(clear), ahead)
 
 

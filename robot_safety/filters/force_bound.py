@@ -392,8 +392,8 @@ class ForceBoundFilter(SafetyFilter):
         self._previous_shift = self.shift
         self._estimates: dict[str, object] = {}
         # the tare of the current episode
-        self._tare_sum, self._tare_n, self.bias = 0.0, 0, 0.0
-        self._tare_values: list[float] = []
+        self._tare_values: list[float] = []  # the free-space readings of the tare
+        self.bias = 0.0
         self.tare_history: list[float | None] = []
         self._tare_logged = False  # the current episode's tare is in tare_history
         # free-space readings (x' < 0) for the surface check
@@ -605,8 +605,8 @@ class ForceBoundFilter(SafetyFilter):
         """Choose the episode's ``alpha_1`` and trusted depth (the bound is fixed within it)."""
         super().reset_episode()
         self._settle()
-        self._tare_sum, self._tare_n, self.bias = 0.0, 0, 0.0
         self._tare_values = []
+        self.bias = 0.0
         self._tare_logged = False
         self._free.clear()
         self._episode.clear()
@@ -624,15 +624,14 @@ class ForceBoundFilter(SafetyFilter):
         further away than the position noise); until the tare is complete the reading is used
         as it is.
         """
-        if self._tare_n < self.tare_steps:
+        values = self._tare_values
+        if len(values) < self.tare_steps:
             if meas.x + self.shift < -3.0 * self.sigma_x and math.isfinite(meas.f):
-                self._tare_sum += meas.f
-                self._tare_values.append(meas.f)
-                self._tare_n += 1
-                if self._tare_n == self.tare_steps:
-                    self.bias = self._tare_sum / self._tare_n
+                values.append(meas.f)
+                if len(values) == self.tare_steps:
+                    self.bias = sum(values) / len(values)
                     self._check_noise()
-            if self._tare_n < self.tare_steps:
+            if len(values) < self.tare_steps:
                 return meas
         if self.bias == 0.0:
             return meas
@@ -643,15 +642,14 @@ class ForceBoundFilter(SafetyFilter):
 
         At rest in free space the std-dev of the readings is estimated by the median absolute
         deviation of their residuals from a line (its slope between the two halves' medians),
-        ``1.4826 MAD``: a slow drift of the
-        tare (the arm settling) and a fault's rare spikes do not count; white noise and the
-        inertia compensation's differenced velocity noise (whose successive differences would
-        overstate it) do. Beyond :data:`NOISE_TEST_FACTOR` times the declared std-dev the sensor is
-        noisier than declared: from then on the filter and its safeguard count the measured
-        std-dev (the residual GP's sample noise stays as built).
+        ``1.4826 MAD``: a slow drift of the tare (the arm settling) and a fault's rare spikes do
+        not count; white noise and the inertia compensation's differenced velocity noise (whose
+        successive differences would overstate it) do. Beyond :data:`NOISE_TEST_FACTOR` times
+        the declared std-dev the sensor is noisier than declared: from then on the filter and
+        its safeguard count the measured std-dev (the residual GP's sample noise stays as
+        built).
         """
         values = np.asarray(self._tare_values, dtype=float)
-        self._tare_values = []
         if len(values) < 3:
             return
         # a robust line: the slope between the two halves' medians (a spike moves neither)
@@ -671,12 +669,12 @@ class ForceBoundFilter(SafetyFilter):
 
     def taring(self, x: float) -> bool:
         """The tare is pending and possible at ``x'``: the tool waits in free space."""
-        return 0 < self.tare_steps > self._tare_n and x < -3.0 * self.sigma_x
+        return 0 < self.tare_steps > len(self._tare_values) and x < -3.0 * self.sigma_x
 
     @property
     def tared(self) -> bool:
         """The current episode's tare is complete."""
-        return self.tare_steps > 0 and self._tare_n >= self.tare_steps
+        return self.tare_steps > 0 and len(self._tare_values) >= self.tare_steps
 
     def speed_envelope(self, x: float, felt: float | None = math.nan,
                        ) -> tuple[float, float]:

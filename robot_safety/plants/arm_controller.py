@@ -239,6 +239,13 @@ class ArmController:
         tau += self.projection * f_meas * (self._n6 @ jac)  # + J_lin^T (-F_hat)
         return np.asarray(tau)
 
+    def admitted_speed(self, gap: float) -> float:
+        """The fastest approach into a part at ``gap`` [m] the guards admit [m/s].
+
+        ``v_a + k max(g - g_0, 0)``: the feed rate's and the task guard's.
+        """
+        return self.approach_speed + self.guard_rate * max(gap - self.guard_tolerance, 0.0)
+
     def _guard(self, a_lin: np.ndarray, n: np.ndarray) -> bool:
         """Keep the tool from running into a part it does not touch; True if a guard acted.
 
@@ -256,12 +263,10 @@ class ArmController:
         a_real = a_lin + self.disturbance
         for gap, m in self.guards:
             rate = float(m @ v)
-            beyond = gap - self.guard_tolerance
-            if beyond > 0.0:
-                h = self.approach_speed + k * beyond + rate
-                bound = -2.0 * k * h - k * rate
-            else:  # within the tolerance: the approach speed itself
-                bound = -2.0 * k * (self.approach_speed + rate)
+            h = self.admitted_speed(gap) + rate
+            bound = -2.0 * k * h
+            if gap > self.guard_tolerance:  # beyond the tolerance the gap closes too
+                bound -= k * rate
             short = bound - float(m @ a_real)
             if short > 0.0:
                 pm = m - float(m @ n) * n

@@ -612,9 +612,7 @@ class MujocoPlant(ArmPlant):
             for gap, m in axis.clear:
                 approach = -float(m @ v_ref)
                 if approach > 0.0:
-                    admitted = controller.approach_speed + controller.guard_rate * max(
-                        gap - controller.guard_tolerance, 0.0)
-                    feed = min(feed, admitted / approach)
+                    feed = min(feed, controller.admitted_speed(gap) / approach)
         if gain != 1.0 and self._speed_ref[k] > 0.0:  # in a corner: out of it at v_a
             feed = min(feed, controller.approach_speed / self._speed_ref[k])
         self._feed = feed

@@ -450,6 +450,78 @@ def test_alpha1_is_the_damping_condition_where_damping_can_reach_the_limit(rng):
     assert reason is not None and "damping" in reason
 
 
+def _one_rate_filter(name, rng):
+    """A filter that learned a Kelvin-Voigt part (1000 N/m, 10 N s/m) met at one rate.
+
+    The approach at 6 mm/s to 2 mm, then a hold there, with the bound's coordinates 0.2 mm
+    early (the onset's uncertainty): at 6 mm/s the force is ``k (x' - 0.2 mm) + b v``, which
+    the damping's GP reads as a smaller damping (the shift's ``k 0.2 mm`` over the rate).
+    """
+    cfg = fb_cfg()
+    filt = make_filter(name, cfg, mass=2.0, force_noise_std=0.02)
+    k, b, v0 = 1000.0, 10.0, 0.006
+    xa = np.linspace(0.0, 2e-3, 30)
+    S = np.vstack([np.column_stack([xa, np.full_like(xa, v0)]),
+                   np.column_stack([np.full(10, 2e-3), np.zeros(10)])])
+    F = -(k * S[:, 0] + b * S[:, 1]) + 0.02 * rng.standard_normal(len(S))
+    filt.load_data(S, F, S, np.zeros(len(S)), np.zeros(len(S)), shift=2e-4)
+    grid = FitGrid(tuple(np.geomspace(cfg.force_bound.amplitude_floor, 100.0, 13).tolist()))
+    filt.bound.theta = filt.force_gp.fit(filt._force_F, filt.force_amplitudes,
+                                         filt._base_length_scales(), grid, filt.bound.theta,
+                                         filt.theta_box)
+    filt.reset_episode()
+    return filt, k, b
+
+
+@pytest.mark.parametrize("name", ["gpcbf", "gpracbf"])
+def test_a_damping_read_at_one_rate_is_not_carried_to_faster_rates(name, rng):
+    """The certified force ``l(x') - b(x', xdot) xdot`` stays below the TRUE force at rates the
+    data never met (2.5 and 5 times theirs), over the approach's depth; the damping read at
+    ``explore_speed`` alone and carried to those rates would have certified more than the
+    TRUE force (measured: 0.10-0.11 N), so the case is one that can fail."""
+    filt, k, b = _one_rate_filter(name, rng)
+    beta, sx, sv = filt.cfg.beta, filt.sigma_x, filt.sigma_v
+    over_rate, over_one = -math.inf, -math.inf
+    for x in np.linspace(0.2e-3, 1.8e-3, 9):
+        xp = x + filt.shift
+        sb = filt.bound.static(xp)
+        for v in (0.006, 0.015, 0.03):
+            true = -(k * x + b * v)
+            over_rate = max(over_rate, filt.certified_force(xp, v, sb.value, sb.dl) - true)
+            one = (sb.value - beta * sx * abs(sb.dl)
+                   - float(filt.damping_upper_at(np.array([xp]))[0]) * (v + beta * sv))
+            over_one = max(over_one, min(one, 0.0) - true)
+    assert over_rate <= 0.0
+    assert over_one > 0.05
+    # the table rises with the rate, and at the first rate it is the damping's own upper value
+    xs, table = filt._damping_profile
+    T = np.asarray(table)
+    assert np.all(np.diff(T, axis=1) >= 0.0)
+    assert np.all(T[:, 0] >= filt.damping_upper_at(np.asarray(xs)) - 1e-9)
+
+
+@pytest.mark.parametrize("name", ["gpcbf", "gpracbf"])
+def test_alpha1_keeps_the_damping_force_within_the_margin_at_the_rates_it_admits(name, rng):
+    """Wherever the envelope's rate could carry ``b xdot`` past ``h_0``, the chosen gain keeps
+    ``alpha_1 b(x', v_a) <= |h_0'|`` with ``v_a = min(v_max, alpha_1 h_0 / |h_0'|)`` the rate
+    ``psi >= 0`` admits; the gain is the largest such (5 % more breaks it somewhere), unless
+    it is ``alpha1_max``."""
+    filt, _, _ = _one_rate_filter(name, rng)
+
+    def holds(a):
+        for xi in filt._damping_profile[0]:
+            sb = filt.bound.static(xi)
+            h0, dl, v_e = sb.value - filt.f_limit, abs(sb.dl), filt.speed_envelope(xi, felt=0.0)[0]
+            if h0 > 0.0 and dl > 0.0 and filt.damping_at(xi, v_e) * v_e > h0:
+                if a * filt.damping_at(xi, min(v_e, a * h0 / dl)) > dl * (1.0 + 1e-9):
+                    return False
+        return True
+
+    assert holds(filt.alpha1)
+    if filt.alpha1 < filt.cfg.alpha1_max:
+        assert not holds(1.05 * filt.alpha1)
+
+
 def _greedy_by_full_downdates(gp, S, budget):
     """The selection with the candidates' whole posterior covariance downdated per pick."""
     P = gp.covariance(S, S)
@@ -569,13 +641,13 @@ def test_the_damping_force_is_kept_within_the_margin_where_the_bound_is_flat_or_
     meas = AxisState(x - filt.shift, v, f)
     terms = (h0, dh0, 0.0, h0 + dh0 * v / filt.alpha1)
     gain = cfg.force_bound.speed_gain
-    filt._damping_profile = ([0.0, 0.02], [150.0, 150.0])
+    filt._damping_profile = ([0.0, 0.02], [[150.0] * len(filt._rates)] * 2)
     capped = filt._problem(meas, x, 50.0, terms)
     accel = (capped.u_max + f) / 1.0  # the accel GP is empty: its mean is zero
     # the velocity barrier on v_cap = h_0(x') / b: gain (v_cap - v) + v_cap' v, v_cap' = h_0' / b
     assert accel == pytest.approx(gain * (h0 / 150.0 - v) + dh0 / 150.0 * v, rel=1e-9, abs=1e-9)
     assert accel < 0.0
-    filt._damping_profile = ([0.0, 0.02], [0.0, 0.0])
+    filt._damping_profile = ([0.0, 0.02], [[0.0] * len(filt._rates)] * 2)
     free = filt._problem(meas, x, 50.0, terms)
     assert (free.u_max + f) / 1.0 > 0.0
 

@@ -315,15 +315,17 @@ def test_a_damped_part_approached_from_free_space_is_pressed_safely(name):
 
 @pytest.mark.slow
 def test_a_stiff_part_under_position_noise_is_held_on_the_reading():
-    """KV 1e5/30 approached from 2 mm with 7 um of penetration noise (the Panda's 1e-5 rad joint
-    noise along its tool axis: 0.7 N of spring force). A force regressed on such penetrations
+    """KV 3e5/30 approached from 2 mm with 7 um of penetration noise (the Panda's 1e-5 rad joint
+    noise along its tool axis: 2.1 N of spring force). A force regressed on such penetrations
     is flattened, and the bound at the data's deep edge reads less force than there is; the
     tool then creeps over the limit at a fraction of a mm/s while the contradiction test,
-    widened by the same noise, looks on. With the rate capped on the reading (0.02 N is 0.2 um
-    there) GPRaCBF is safe over every step of every episode and completes; the same run
-    without that cap passes the limit by more than the sensor's noise."""
+    widened by the same noise, looks on. With the rate capped on the reading (0.02 N is 0.07
+    um there) GPRaCBF is safe over every step of every episode and completes; the same run
+    without that cap passes the limit by more than the sensor's noise (measured: 0.071 N). At
+    1e5 N/m the damping read at its rate holds the run without the cap too (0 violations over
+    seeds 0-2 and b 20-60), so the case is the stiffer part."""
     sets = ["replay.enabled=false", "filter.barrier=force_bound", "contact.true.law=kelvin_voigt",
-            "contact.true.n=1.0", "contact.true.k=1e5", "contact.true.b=30",
+            "contact.true.n=1.0", "contact.true.k=3e5", "contact.true.b=30",
             "point_mass.x0=-0.002", "point_mass.position_noise_std=7e-6"]
     cfg = load_config("paper_case2", sets)
     s = summarize(run_filter(cfg, "gpracbf"), cfg.f_limit)

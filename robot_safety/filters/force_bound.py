@@ -106,6 +106,10 @@ NOT_A_SAMPLE: int = -1
 #: Confidence (std-devs) of the onset's and the damping's estimates.
 ESTIMATE_SIGMAS: float = 3.0
 
+#: Rates, geometric from a tenth of ``explore_speed`` to ``max_speed``, at which the damping
+#: is read (:meth:`ForceBoundFilter.damping_table`).
+RATE_PROBES: int = 5
+
 
 def neighbour_mean(S: np.ndarray, half: int) -> np.ndarray:
     """Mean of each row's neighbours within ``half`` steps, the row itself excluded (M, d).
@@ -419,7 +423,8 @@ class ForceBoundFilter(SafetyFilter):
         # the force reading's age [s]: the sensor's delay and its low-pass's lag
         self._lag = 0.0 if sensor is None or sensor.identity else sensor.lag * self._dt
         self._steepest = 0.0  # the bound's steepest slope over the data [N/m]
-        self._damping_profile: tuple[list[float], list[float]] = ([0.0], [0.0])
+        self._damping_profile: tuple[list[float], list[list[float]]] = ([0.0], [[0.0]])
+        self._rates: list[float] = [self.cfg.explore_speed]
         self._online_budget = max(1, cfg.points_per_episode // 2)
         self._settle()
 
@@ -444,6 +449,38 @@ class ForceBoundFilter(SafetyFilter):
         floor = max(self.prior_damping, self._onset_damping)
         return np.where(x <= self._onset_zone(), np.maximum(upper, floor), upper)
 
+    def rate_columns(self) -> np.ndarray:
+        """The rates at which the damping is read [m/s].
+
+        :data:`RATE_PROBES` of them, geometric from a tenth of ``explore_speed`` to
+        ``max_speed``.
+        """
+        cfg = self.cfg
+        top = max(cfg.max_speed, cfg.explore_speed)
+        return np.geomspace(0.1 * cfg.explore_speed, top, RATE_PROBES)
+
+    def damping_table(self, x: np.ndarray) -> np.ndarray:
+        """The damping's upper value at penetrations ``x'`` (M,) and rates (R,) [N s/m].
+
+        Shape (M, R), the rates :meth:`rate_columns`'s, non-decreasing along the rate: the
+        damping error's upper value (:meth:`damping_upper_at`), and in contact at least the
+        damping the bound itself implies at that rate, ``(l(x') - l(x', xdot)) / xdot`` with
+        ``l(x', xdot)`` the full-state bound (:meth:`ForceLowerBound.at_states`). Met at one
+        rate, the data pin the force there, not how it grows with the rate (a surface placed
+        early by the onset's uncertainty reads at one approach rate as a smaller damping), and
+        the GP's width at rates it has not seen says so.
+        """
+        x = np.asarray(x, dtype=float).reshape(-1)
+        rates = self.rate_columns()
+        table = np.repeat(self.damping_upper_at(x)[:, None], len(rates), axis=1)
+        if len(self._force_F):
+            static = self.bound.static_value_at(x)
+            for j, v in enumerate(rates.tolist()):
+                implied = (static - self.bound.at_states(
+                    np.column_stack([x, np.full_like(x, v)]))) / v
+                table[:, j] = np.where(x > 0.0, np.maximum(table[:, j], implied), table[:, j])
+        return np.maximum.accumulate(table, axis=1)
+
     def _onset_zone(self) -> float:
         """``x'`` up to which contact is met at its start: a tenth of the data's depth [m]."""
         if not len(self._force_F):
@@ -461,35 +498,57 @@ class ForceBoundFilter(SafetyFilter):
         """
         return float(self.theta0[1]) + self.cfg.beta * self.force_amplitudes[1]
 
-    def damping_at(self, x: float) -> float:
-        """The damping's upper value at ``x'`` from the episode's profile (linear) [N s/m]."""
-        return self.damping_slope_at(x)[0]
+    def damping_at(self, x: float, v: float = 0.0) -> float:
+        """The damping's upper value at ``x'`` and the rate ``v`` from the episode's table."""
+        return self.damping_slope_at(x, v)[0]
 
-    def damping_slope_at(self, x: float) -> tuple[float, float]:
-        """The damping's upper value at ``x'`` and its slope along the profile (0 outside)."""
-        xs, bs = self._damping_profile
+    def damping_slope_at(self, x: float, v: float = 0.0) -> tuple[float, float]:
+        """The damping's upper value at ``(x', v)`` and its slope along ``x'`` (0 outside).
+
+        Linear in ``x'`` between the profile's penetrations and in the rate between
+        :meth:`rate_columns` (a rate below the first is read at the first, one beyond the last
+        at the last).
+        """
+        xs, table = self._damping_profile
+        rates = self._rates
+        if v <= rates[0] or len(rates) == 1:
+            j, w_v = 0, 0.0
+        elif v >= rates[-1]:
+            j, w_v = len(rates) - 2, 1.0
+        else:
+            j = bisect.bisect_right(rates, v) - 1
+            w_v = (v - rates[j]) / (rates[j + 1] - rates[j])
+
+        def column(row: list[float]) -> float:
+            if w_v == 0.0:
+                return row[j]
+            return row[j] + w_v * (row[j + 1] - row[j])
+
         if x <= xs[0]:
-            return bs[0], 0.0
+            return column(table[0]), 0.0
         if x >= xs[-1]:
-            return bs[-1], 0.0
+            return column(table[-1]), 0.0
         i = bisect.bisect_right(xs, x)
-        slope = (bs[i] - bs[i - 1]) / (xs[i] - xs[i - 1])
+        b0, b1 = column(table[i - 1]), column(table[i])
+        slope = (b1 - b0) / (xs[i] - xs[i - 1])
         w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-        return bs[i - 1] + w * (bs[i] - bs[i - 1]), slope
+        return b0 + w * (b1 - b0), slope
 
     def choose_alpha1(self) -> float:
         """``alpha_1`` for the next episode: as fast as the damping allows.
 
         Along ``xdot > 0`` the TRUE force keeps ``f_c >= l(x') - b(x') xdot``, and ``psi >= 0``
         admits ``xdot <= alpha_1 h_0 / |h_0'|``: the limit holds where ``b xdot <= h_0`` for
-        every admitted rate. That needs ``alpha_1 <= |h_0'(x')| / b(x')`` wherever the speed
-        envelope lets ``b v_max`` exceed ``h_0`` (near the limit; far from it the envelope
+        every admitted rate. That needs ``alpha_1 <= |h_0'(x')| / b(x', v_a)`` wherever the
+        speed envelope lets ``b v_max`` exceed ``h_0`` (near the limit; far from it the envelope
         alone keeps the damping force inside the margin, and at first contact the tool
-        arrives at ``explore_speed``). ``b`` is the damping's upper value
-        (:meth:`damping_upper_at`); the gain is the smallest such ratio over the penetrations
-        in play (up to three times the limit force under the prior stiffness, or 1.2 times the
-        deepest sample; 41 evenly spaced penetrations, the first at the contact point: between
-        them, and wherever the bound is flat or rises, the speed cap ``xdot <= h_0 / b`` of
+        arrives at ``explore_speed``), with ``b`` the damping's upper value read at the rate
+        ``v_a = min(v_max, alpha_1 h_0 / |h_0'|)`` the gain admits there
+        (:meth:`damping_table`). That rate falls with the gain, and so does ``b``: the gain is
+        the largest that meets the condition (bisection) over the penetrations in play (up to
+        three times the limit force under the prior stiffness, or 1.2 times the deepest sample;
+        41 evenly spaced penetrations, the first at the contact point: between them, and
+        wherever the bound is flat or rises, the speed cap ``xdot <= h_0 / b`` of
         :meth:`_problem` keeps ``b xdot`` within ``h_0``), at most ``alpha1_max``. Below
         ``force_bound.alpha1``, or for a damping beyond ``force_bound.damping_bound`` where the
         data are (:attr:`damping`: up to the deepest sample; beyond it only the prior's width
@@ -504,18 +563,39 @@ class ForceBoundFilter(SafetyFilter):
         if len(self._force_F):
             x_max = max(x_max, 1.2 * float(np.max(self.force_gp.S[:, 0])))
         x = np.linspace(0.0, x_max, 41)
-        b = self.damping_upper_at(x)
-        self._damping_profile = (x.tolist(), b.tolist())
-        # the damping the data show, up to their depth: beyond it the prior's width alone
-        # (the tool is braked to explore_speed there, which the gain below accounts for)
-        seen = x <= (float(np.max(self.force_gp.S[:, 0])) if len(self._force_F) else 0.0)
-        self.damping = float(np.max(b[seen]))
-        alpha1 = cfg.alpha1_max
-        for xi, bi in zip(x.tolist(), b.tolist(), strict=True):
+        self._rates = self.rate_columns().tolist()
+        self._damping_profile = (x.tolist(), self.damping_table(x).tolist())
+        # per penetration: its margin h_0, slope |h_0'| and the envelope's rate
+        rows = []
+        for xi in x.tolist():
             sb = self.bound.static(xi)
-            h0 = sb.value - self.f_limit
-            if h0 > 0.0 and bi * self.speed_envelope(xi, felt=0.0)[0] > h0:
-                alpha1 = min(alpha1, abs(sb.dl) / bi)
+            rows.append((xi, sb.value - self.f_limit, abs(sb.dl),
+                         self.speed_envelope(xi, felt=0.0)[0]))
+
+        def rate(a: float, h0: float, dl: float, v_e: float) -> float:
+            """The rate psi >= 0 admits at ``x'`` with the gain ``a`` (at most the envelope's)."""
+            return v_e if not (h0 > 0.0 and dl > 0.0) else min(v_e, a * h0 / dl)
+
+        def feasible(a: float) -> bool:
+            return all(not (h0 > 0.0 and self.damping_at(xi, v_e) * v_e > h0)
+                       or a * self.damping_at(xi, rate(a, h0, dl, v_e)) <= dl
+                       for xi, h0, dl, v_e in rows)
+
+        # the largest gain whose admitted rates keep b(x', xdot) xdot within h_0: the damping
+        # read at the rate the gain admits there, which falls with the gain (bisection)
+        alpha1 = cfg.alpha1_max
+        if not feasible(alpha1):
+            lo, hi = math.log(1e-3), math.log(alpha1)
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if feasible(math.exp(mid)) else (lo, mid)
+            alpha1 = math.exp(lo)
+        # the damping the data show, up to their depth, at the rates the gain admits: beyond
+        # it the prior's width alone (the tool is braked to explore_speed there, which the
+        # gain accounts for)
+        depth = float(np.max(self.force_gp.S[:, 0])) if len(self._force_F) else 0.0
+        self.damping = max(self.damping_at(xi, rate(alpha1, h0, dl, v_e))
+                           for xi, h0, dl, v_e in rows if xi <= depth)
         self.damping_ok = alpha1 >= cfg.alpha1 and self.damping <= cfg.damping_bound
         return float(max(alpha1, 1e-3))
 
@@ -772,9 +852,10 @@ class ForceBoundFilter(SafetyFilter):
             # free space (no approach on an untared sensor)
             v_max, dv_max = (0.0, 0.0) if waiting else self.speed_envelope(x)
             if x > 0.0:
-                # the damping's share of the TRUE force, b(x') xdot, within the margin h_0
-                # wherever the bound is (psi's gain keeps it there only where h_0 falls)
-                b, db = self.damping_slope_at(x)
+                # the damping's share of the TRUE force, b(x', xdot) xdot, within the margin
+                # h_0 wherever the bound is (psi's gain keeps it there only where h_0 falls);
+                # b read at the measured rate: it falls as the cap brakes the tool
+                b, db = self.damping_slope_at(x, v)
                 if b > 0.0:
                     h0 = max(t[0], 0.0)
                     v_d = h0 / b
@@ -879,19 +960,20 @@ class ForceBoundFilter(SafetyFilter):
                             constraint=sol.constraint, gp_mu=mu, gp_sigma=sd,
                             status=sol.status, f_bound=f_bound,
                             f_bound_noise=math.hypot(self.sigma_x * dl,
-                                                     self.damping_at(x) * self.sigma_v))
+                                                     self.damping_at(x, v) * self.sigma_v))
 
     def certified_force(self, x: float, v: float, value: float, dl: float) -> float:
         """The force the guarantee promises at ``(x', xdot)``: what the sensor is checked against.
 
-        ``l(x') - b(x') max(xdot, 0)``, with ``b`` the damping ``alpha_1`` is consistent with, and
-        both lowered by ``beta`` of the state's noise seen through their slopes: exactly the
-        two assumptions the guarantee rests on (the static bound and the damping), so a reading
-        below it means one of them fails. 0 out of contact (``x' <= 0``).
+        ``l(x') - b(x', xdot) max(xdot, 0)``, with ``b`` the damping ``alpha_1`` is consistent
+        with (read at the state's rate, :meth:`damping_table`), and both lowered by ``beta`` of
+        the state's noise seen through their slopes: exactly the two assumptions the guarantee
+        rests on (the static bound and the damping), so a reading below it means one of them
+        fails. 0 out of contact (``x' <= 0``).
         """
         if not x > 0.0:
             return 0.0
-        beta, b = self.cfg.beta, self.damping_at(x)
+        beta, b = self.cfg.beta, self.damping_at(x, v)
         out = value - beta * self.sigma_x * abs(dl)
         if v > 0.0:
             out -= b * (v + beta * self.sigma_v)

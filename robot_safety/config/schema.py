@@ -171,7 +171,8 @@ class ForceBoundConfig:
                        "for; below it the damping check fails [1/s]", gt=0.0)
     alpha1_max: float = _f(200.0, doc="largest gain of h_0: per episode alpha_1 = min |h_0'| / "
                            "b over the bound (b: the damping's upper confidence value from the "
-                           "force GP), at most alpha1_max [1/s]", gt=0.0)
+                           "force GP, read at the rate the gain admits), at most alpha1_max "
+                           "[1/s]", gt=0.0)
     damping_bound: float = _f(500.0, doc="largest surface damping the filter accepts: an upper "
                               "estimate beyond it fails the damping check (the filter holds) "
                               "[N s/m]", gt=0.0)

@@ -111,6 +111,11 @@ ESTIMATE_SIGMAS: float = 3.0
 RATE_PROBES: int = 5
 
 
+def sample_mode(mode: int, law_sample: bool) -> int:
+    """The mode a step is learned under: its safeguard mode, or :data:`NOT_A_SAMPLE`."""
+    return mode if law_sample else NOT_A_SAMPLE
+
+
 def neighbour_mean(S: np.ndarray, half: int) -> np.ndarray:
     """Mean of each row's neighbours within ``half`` steps, the row itself excluded (M, d).
 
@@ -576,10 +581,14 @@ class ForceBoundFilter(SafetyFilter):
             """The rate psi >= 0 admits at ``x'`` with the gain ``a`` (at most the envelope's)."""
             return v_e if not (h0 > 0.0 and dl > 0.0) else min(v_e, a * h0 / dl)
 
+        # the penetrations where the envelope's rate lets the damping's force reach h_0: the
+        # only ones that bound the gain
+        limiting = [row for row in rows
+                    if row[1] > 0.0 and self.damping_at(row[0], row[3]) * row[3] > row[1]]
+
         def feasible(a: float) -> bool:
-            return all(not (h0 > 0.0 and self.damping_at(xi, v_e) * v_e > h0)
-                       or a * self.damping_at(xi, rate(a, h0, dl, v_e)) <= dl
-                       for xi, h0, dl, v_e in rows)
+            return all(a * self.damping_at(xi, rate(a, h0, dl, v_e)) <= dl
+                       for xi, h0, dl, v_e in limiting)
 
         # the largest gain whose admitted rates keep b(x', xdot) xdot within h_0: the damping
         # read at the rate the gain admits there, which falls with the gain (bisection)
@@ -1148,7 +1157,7 @@ class ForceBoundFilter(SafetyFilter):
             self.bound_readings += 1
             self.min_projection = min(self.min_projection, meas.projection)
         self._episode.append((meas.x, meas.xdot, meas.f, out.u,
-                              out.mode if meas.law_sample else NOT_A_SAMPLE))
+                              sample_mode(out.mode, meas.law_sample)))
 
     def relearn_online(self, meas: AxisState) -> bool:
         """Re-fit on the episode's data so far while the safeguard holds; True to take over.
@@ -1207,7 +1216,7 @@ class ForceBoundFilter(SafetyFilter):
         S_all = np.array([r.s_meas for r in records]).reshape(-1, 2)
         F_all = np.array([r.f_meas for r in records]) - self.bias
         U_all = np.array([r.u for r in records])
-        modes = np.array([r.mode if r.law_sample else NOT_A_SAMPLE for r in records], dtype=int)
+        modes = np.array([sample_mode(r.mode, r.law_sample) for r in records], dtype=int)
         return self._learn(S_all, F_all, U_all, modes, dt)
 
     def _learn(self, S_all: np.ndarray, F_all: np.ndarray, U_all: np.ndarray,

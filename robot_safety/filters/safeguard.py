@@ -169,8 +169,10 @@ class Safeguard:
         cfg = self.cfg
         self.noise_std = float(force_noise_std)
         self.threshold = cfg.sigmas * self.noise_std / math.sqrt(cfg.window)
-        self.guard_level = cfg.guard_margin + (-self.threshold if self.certified
-                                               else self.threshold)
+        # the window mean's guard lies the threshold beyond guard_margin: further out for a
+        # certified filter (whose bound acts first), further in for an uncertified one
+        self._guard_offset = -self.threshold if self.certified else self.threshold
+        self.guard_level = cfg.guard_margin + self._guard_offset
 
     @property
     def f_mean(self) -> float:
@@ -226,8 +228,7 @@ class Safeguard:
             margin = sum(self._f) / w - self.f_limit
             level = self.guard_level
             if projection != 1.0:  # the threshold widened as the reading's noise, its own way
-                level = self.cfg.guard_margin + (
-                    -self.threshold if self.certified else self.threshold) / projection
+                level = self.cfg.guard_margin + self._guard_offset / projection
             if margin < level:
                 return Trigger("guard", f"measured margin {margin:.3f} N (mean of {w}) below "
                                f"the guard {level:+.3f} N")

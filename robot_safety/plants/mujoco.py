@@ -322,8 +322,7 @@ class MujocoArmWorld(ArmWorld):
         n = axis.normal_in_world
         force = w.normal_force()
         self._n, self._contacts = n, force.contacts
-        rate = float(n @ v_c) if axis.gain == 1.0 else axis.gain * float(n @ v_c)
-        self._state = AxisState(axis.x, -rate, -force.force)
+        self._state = AxisState(axis.x, -axis.gain * float(n @ v_c), -force.force)
 
 
 class MujocoPlant(ArmPlant):

@@ -350,10 +350,11 @@ def test_readings_of_several_contacts_and_the_rate_cap_are_reported_as_assumptio
 
 @pytest.mark.parametrize("factor, held", [(1.0, True), (3.0, False)])
 def test_the_tare_checks_the_sensors_noise_against_what_was_declared(factor, held):
-    """At rest in free space the tare's readings test the declared noise (their differences'
-    median absolute deviation, beyond twice it): a sensor three times noisier than
-    declared fails it, and from then on the filter and its safeguard count the measured
-    std-dev; one as declared passes and changes nothing, also with a drift and a spike."""
+    """At rest in free space the tare's readings test the declared noise (the median absolute
+    deviation of their residuals from a robust line, beyond twice it): a sensor three times
+    noisier than declared fails it, and from then on the filter and its safeguard count the
+    measured std-dev; one as declared passes and changes nothing, also with a drift and a
+    spike."""
     cfg = fb_cfg()
     sigma = 0.02
     filt = make_filter("gpcbf", cfg, mass=1.0, force_noise_std=sigma)

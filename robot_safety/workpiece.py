@@ -182,8 +182,8 @@ class Plane(Workpiece):
 
     def signed_distance(self, p_in_world: np.ndarray) -> SurfaceDistance:
         """``(p - point) . n`` and ``n``."""
-        p = np.asarray(p_in_world, dtype=float)
-        return SurfaceDistance(float(p @ self._n) - self._n_dot_p, self._n.copy())
+        # ndarray.dot: the BLAS dot of ``@``, at half its cost on a 3-vector
+        return SurfaceDistance(float(self._n.dot(p_in_world)) - self._n_dot_p, self._n.copy())
 
     def shifted(self, offset: float) -> Plane:
         """The plane moved ``offset`` [m] along its normal."""
@@ -250,6 +250,7 @@ class Box(Workpiece):
     _c: np.ndarray = field(init=False, repr=False, compare=False)
     _h: np.ndarray = field(init=False, repr=False, compare=False)
     _R: np.ndarray = field(init=False, repr=False, compare=False)
+    _aligned: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vector(self.center, "box.center"))
@@ -261,14 +262,22 @@ class Box(Workpiece):
         object.__setattr__(self, "_c", np.array(self.center))
         object.__setattr__(self, "_h", np.array(self.half_sizes))
         object.__setattr__(self, "_R", np.array(self.rotation))
+        object.__setattr__(self, "_aligned", self.rotation == ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
+                                                               (0.0, 0.0, 1.0)))
 
     def signed_distance(self, p_in_world: np.ndarray) -> SurfaceDistance:
         """The box's exact signed distance and outward normal (see the class docstring).
 
-        In plain floats (numpy's calls on 3-vectors cost ten times more here).
+        In plain floats (numpy's calls on 3-vectors cost ten times more here). A box along the
+        world axes skips the rotation: its products with the identity give the same floats
+        (a non-finite point takes them, as the zeros of ``R`` turn it into NaN).
         """
         R = self._R
-        q0, q1, q2 = (R.T @ (np.asarray(p_in_world, dtype=float) - self._c)).tolist()
+        v = np.asarray(p_in_world, dtype=float) - self._c
+        q0, q1, q2 = v.tolist()
+        aligned = self._aligned and math.isfinite(q0 + q1 + q2)
+        if not aligned:
+            q0, q1, q2 = (R.T @ v).tolist()
         h0, h1, h2 = self.half_sizes
         a0, a1, a2 = abs(q0) - h0, abs(q1) - h1, abs(q2) - h2
         if a0 > 0.0 or a1 > 0.0 or a2 > 0.0:
@@ -276,7 +285,8 @@ class Box(Workpiece):
             e1 = q1 - min(max(q1, -h1), h1)
             e2 = q2 - min(max(q2, -h2), h2)
             d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-            return SurfaceDistance(d, R @ np.array([e0 / d, e1 / d, e2 / d]))
+            n = np.array([e0 / d, e1 / d, e2 / d])
+            return SurfaceDistance(d, n if aligned else R @ n)
         # inside: the nearest face (the first of equals, as argmax)
         if a0 >= a1 and a0 >= a2:
             i, a, qi = 0, a0, q0
@@ -445,13 +455,13 @@ def _corner_axis(normals: list[np.ndarray], friction: float,
     g = normals[0] + normals[1]
     for m in normals[2:]:
         g = g + m
-    norm = math.sqrt(float(g @ g))
+    norm = math.sqrt(float(g.dot(g)))
     if norm < MIN_AXIS_GAIN:
         return None
     u = g / norm
     gamma = 1.0
     for m in normals:
-        c = float(m @ u)
+        c = float(m.dot(u))
         c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
         gamma = min(gamma, max(c, MIN_PROJECTION))
     return u, norm, gamma

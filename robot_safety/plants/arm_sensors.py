@@ -139,7 +139,7 @@ class WristForceTorqueCompensation:
         In the sensor's axes (``u = R^T n``): ``f_c = u . (F_s - T + R_0^T m (-g)) - n . (m
         a_c + m (-g))``, the same as :meth:`contact_force_in_world` in fewer operations.
         """
-        u = normal_in_world @ R_sensor_in_world  # R^T n
-        return (float(u @ (force_in_sensor + self._offset))
-                - self.tool_mass * float(normal_in_world @ a_com_in_world)
-                - float(normal_in_world @ self._weight_up))
+        u = normal_in_world.dot(R_sensor_in_world)  # R^T n
+        return (float(u.dot(force_in_sensor + self._offset))
+                - self.tool_mass * float(normal_in_world.dot(a_com_in_world))
+                - float(normal_in_world.dot(self._weight_up)))

@@ -49,6 +49,8 @@ class AxisState:
 
     def __post_init__(self) -> None:
         """Refuse what is not a real number (NaN and infinities are states a guard flags)."""
+        if type(self.x) is float and type(self.xdot) is float and type(self.f) is float:
+            return  # the usual case, in one test
         for name in ("x", "xdot", "f"):
             value = getattr(self, name)
             if type(value) is not float:

@@ -108,6 +108,7 @@ there) times the sum.
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -145,6 +146,9 @@ DISTURBANCE_GAIN: float = 0.15
 #: A believed normal that turned further in one control period [rad] crossed a corner (a jump,
 #: not a curvature): no curvature is fed forward that period.
 MAX_NORMAL_STEP: float = 0.1
+
+#: The bytes of three floats, as those of a (3,) float array (``ndarray.tobytes``).
+_pack3 = struct.Struct("3d").pack
 
 
 def turn_tool_axis(R_start: np.ndarray, tool_axis: np.ndarray) -> np.ndarray:
@@ -482,7 +486,8 @@ class MujocoPlant(ArmPlant):
         self._crease_ramp = pc.crease_ramp
         # parts within this gap are guarded: where the path's speed could outrun the guard
         self._lookahead = controller.guard_tolerance + 2.0 * pc.speed / pc.guard_rate + 0.001
-        self._speed_ref = np.linalg.norm(ref.velocity, axis=1)
+        self._speed_ref = np.linalg.norm(ref.velocity, axis=1).tolist()
+        self._normal_ref = ref.normal.tolist()
         # the normal turns only on a curved part or around a box's edges
         self._curved = not all(isinstance(w, Plane) for w in parts)
         self.reset(np.random.default_rng(cfg.seed))
@@ -501,14 +506,14 @@ class MujocoPlant(ArmPlant):
         self._feed = 1.0  # the feed rate of the last step [-]
         self._guarded_steps = 0  # steps a guard held the tool back
         self._disturbed = True  # the guards' disturbance estimate may be nonzero
-        self._g_last = self._normal_in_world.copy()
+        self._g_last = tuple(self._normal_in_world.tolist())
         self._holding = False
         self._tare_pending = True
         self._f_wrist = 0.0
         self._path_sq, self._path_steps, self._path_max = 0.0, 0, 0.0
         self._a_tool = np.zeros(3)  # the tool centre's acceleration estimate [m/s^2]
-        self._n_axis = self._normal_in_world.copy()  # the normal the tool axis follows
-        self._axis_key = self._n_axis.tobytes()
+        self._n_axis = tuple(self._normal_in_world.tolist())  # the normal the tool axis follows
+        self._axis_key = self._normal_in_world.tobytes()
         self._R_ref = self._R_start
         self._v_tool = np.zeros(3)
         super().reset(rng)
@@ -609,28 +614,36 @@ class MujocoPlant(ArmPlant):
         if axis.clear and self._speed_ref[k] > 0.0:
             v_ref = ref.velocity[k]
             for gap, m in axis.clear:
-                approach = -float(m @ v_ref)
+                approach = -float(m.dot(v_ref))
                 if approach > 0.0:
                     feed = min(feed, controller.admitted_speed(gap) / approach)
         if gain != 1.0 and self._speed_ref[k] > 0.0:  # in a corner: out of it at v_a
             feed = min(feed, controller.approach_speed / self._speed_ref[k])
         self._feed = feed
         # the axis's turn along the tool's motion: c = gdot . v with g = G n the gradient of
-        # the penetration, by a backward difference (module docstring)
+        # the penetration, by a backward difference (module docstring); in plain floats
+        n0, n1, n2 = n.tolist()
         grad = n if gain == 1.0 else gain * n
+        g0, g1, g2 = (n0, n1, n2) if gain == 1.0 else (gain * n0, gain * n1, gain * n2)
         curvature = 0.0
         if self._curved:
-            dn = grad - self._g_last
-            if float(dn @ dn) < MAX_NORMAL_STEP**2:  # else a corner: no curvature to feed
-                curvature = float(dn @ v_hat) * self._inv_dt
-        self._g_last = grad
+            l0, l1, l2 = self._g_last
+            d0, d1, d2 = g0 - l0, g1 - l1, g2 - l2
+            if d0 * d0 + d1 * d1 + d2 * d2 < MAX_NORMAL_STEP**2:  # else a corner: no curvature
+                v0, v1, v2 = v_hat.tolist()
+                curvature = (d0 * v0 + d1 * v1 + d2 * v2) * self._inv_dt
+        self._g_last = (g0, g1, g2)
         # the tool axis follows the believed normal at the tool, low-passed
-        m = self._n_axis + self._axis_gain * (n - self._n_axis)
-        m /= math.sqrt(float(m @ m))
-        key = m.tobytes()
+        a0, a1, a2 = self._n_axis
+        w = self._axis_gain
+        m0, m1, m2 = a0 + w * (n0 - a0), a1 + w * (n1 - a1), a2 + w * (n2 - a2)
+        norm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+        m0, m1, m2 = m0 / norm, m1 / norm, m2 / norm
+        key = _pack3(m0, m1, m2)
         if key != self._axis_key:  # it turned: a new orientation reference
-            self._R_ref, self._axis_key = turn_tool_axis(self._R_start, -m), key
-        self._n_axis = m
+            self._R_ref = turn_tool_axis(self._R_start, np.array([-m0, -m1, -m2]))
+            self._axis_key = key
+        self._n_axis = (m0, m1, m2)
         # held: the reference stays where it is, at rest (no velocity feed-forward)
         if frac or feed < 1.0:
             kp, kd = controller.kp_pose, controller.kd_pose
@@ -669,12 +682,15 @@ class MujocoPlant(ArmPlant):
         self._f_wrist = f_wrist
         f_meas = sensors.read_force(f_wrist)
         self._f_meas = f_meas
-        self._meas = AxisState(axis.x, -float(grad @ controller.twist[:3]), f_meas, projection)
-        # the tangential error of the TRUE tool centre from the reference
-        n_ref = ref.normal[k]
-        e = c_ref - world.contact_point_in_world
-        e -= (e @ n_ref) * n_ref
-        err = math.sqrt(float(e @ e))
+        self._meas = AxisState(axis.x, -float(grad.dot(v_hat)), f_meas, projection)
+        # the tangential error of the TRUE tool centre from the reference, in plain floats
+        r0, r1, r2 = self._normal_ref[k]
+        c0, c1, c2 = c_ref.tolist()
+        p0, p1, p2 = world.contact_point_in_world.tolist()
+        e0, e1, e2 = c0 - p0, c1 - p1, c2 - p2
+        along = e0 * r0 + e1 * r1 + e2 * r2
+        e0, e1, e2 = e0 - along * r0, e1 - along * r1, e2 - along * r2
+        err = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         self._path_error, self._c_ref = err, c_ref
         if self._path_kind == "none" or ref.moving[k]:
             self._path_sq += err * err

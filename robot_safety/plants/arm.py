@@ -418,7 +418,7 @@ class ArmPlant(AxisPlant):
         self._f_meas = sensors.read_force(self._sensed_force())
         controller.observe(q_m, v_m, sensors.z_m)
         n = self._normal_in_world
-        self._meas = AxisState(self._n_dot_p_surface - float(n @ controller.p_in_world),
+        self._meas = AxisState(self._n_dot_p_surface - float(n.dot(controller.p_in_world)),
                                controller.normal_rate(), self._f_meas)
 
 

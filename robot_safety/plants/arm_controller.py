@@ -204,7 +204,7 @@ class ArmController:
 
     def normal_rate(self) -> float:
         """``-(n . v_lin)``: the penetration rate of a flat contact at the observed state."""
-        return -float(self._n6 @ self.twist)
+        return -float(self._n6.dot(self.twist))
 
     def normal_acceleration(self, u: float, f_meas: float) -> float:
         """The outer loop's ``y = (u + f_meas) / m_d`` [m/s^2] (eq. 40)."""
@@ -222,21 +222,21 @@ class ArmController:
         z[0:3] = self.p_in_world
         z[3:9] = self.twist
         z[9] = y
-        z[11:14] = pin.log3(self.R_ref_in_world @ self.R_in_world.T)  # orientation error
-        a_task = self._A_task @ z  # P_t (kp (p_ref - p) - kd v) - y n, -kd omega + kp e_R
+        z[11:14] = pin.log3(self.R_ref_in_world.dot(self.R_in_world.T))  # orientation error
+        a_task = self._A_task.dot(z)  # P_t (kp (p_ref - p) - kd v) - y n, -kd omega + kp e_R
         if self._tracking:  # the linear rows: g - (n . g + y / G) n, then the guards
-            g = self._pd_ref - self._K_track @ z[0:6]
+            g = self._pd_ref - self._K_track.dot(z[0:6])
             n = self.normal_in_world
-            a_lin = g - (float(n @ g) + y / self.axis_gain) * n
+            a_lin = g - (float(n.dot(g)) + y / self.axis_gain) * n
             self.guarded = self._guard(a_lin, n) if self.guards else False
             a_task[:3] = a_lin
         self.a_task = a_task
         jac = self.jac
         qdd_posture = self.posture_acceleration()
-        rhs = a_task - self.drift - jac @ qdd_posture
-        qdd = qdd_posture + jac.T @ self._task_solve(jac, rhs)
+        rhs = a_task - self.drift - jac.dot(qdd_posture)
+        qdd = qdd_posture + jac.T.dot(self._task_solve(jac, rhs))
         tau = pin.rnea(self.model, self.data, self._q_m, self._v_m, qdd)
-        tau += self.projection * f_meas * (self._n6 @ jac)  # + J_lin^T (-F_hat)
+        tau += self.projection * f_meas * self._n6.dot(jac)  # + J_lin^T (-F_hat)
         return np.asarray(tau)
 
     def admitted_speed(self, gap: float) -> float:
@@ -262,15 +262,15 @@ class ArmController:
         k, acted = self.guard_rate, False
         a_real = a_lin + self.disturbance
         for gap, m in self.guards:
-            rate = float(m @ v)
+            rate = float(m.dot(v))
             h = self.admitted_speed(gap) + rate
             bound = -2.0 * k * h
             if gap > self.guard_tolerance:  # beyond the tolerance the gap closes too
                 bound -= k * rate
-            short = bound - float(m @ a_real)
+            short = bound - float(m.dot(a_real))
             if short > 0.0:
-                pm = m - float(m @ n) * n
-                q = float(pm @ pm)
+                pm = m - float(m.dot(n)) * n
+                q = float(pm.dot(pm))
                 if q > 0.1:
                     a_lin += (short / q) * pm
                     a_real = a_lin + self.disturbance
@@ -283,7 +283,7 @@ class ArmController:
         ``q0 (-) q_m`` is ``pin.difference(q_m, q0)``: a continuous joint's shortest turn.
         """
         if self._B_posture is not None:
-            return np.asarray(self._B_posture @ self._z_m + self._c_posture)
+            return np.asarray(self._B_posture.dot(self._z_m) + self._c_posture)
         return np.asarray(self.kp_posture * pin.difference(self.model, self._q_m,
                                                            self._q_posture)
                           - self.kd_posture * self._v_m)

@@ -154,14 +154,14 @@ _pack3 = struct.Struct("3d").pack
 def turn_tool_axis(R_start: np.ndarray, tool_axis: np.ndarray) -> np.ndarray:
     """``R_start`` turned by the smallest rotation taking its z axis onto ``tool_axis`` (3,)."""
     z = R_start[:, 2]
-    w = np.array([z[1] * tool_axis[2] - z[2] * tool_axis[1],
-                  z[2] * tool_axis[0] - z[0] * tool_axis[2],
-                  z[0] * tool_axis[1] - z[1] * tool_axis[0]])
-    s = math.sqrt(float(w @ w))
-    c = float(z @ tool_axis)
+    z0, z1, z2 = z.tolist()
+    t0, t1, t2 = tool_axis.tolist()
+    w = np.array([z1 * t2 - z2 * t1, z2 * t0 - z0 * t2, z0 * t1 - z1 * t0])
+    s = math.sqrt(float(w.dot(w)))
+    c = float(z.dot(tool_axis))
     if s < 1e-12:
-        return R_start if c > 0.0 else pin.exp3(math.pi * R_start[:, 0]) @ R_start
-    return pin.exp3(w * (math.atan2(s, c) / s)) @ R_start
+        return R_start if c > 0.0 else pin.exp3(math.pi * R_start[:, 0]).dot(R_start)
+    return pin.exp3(w * (math.atan2(s, c) / s)).dot(R_start)
 
 
 #: Name of the task frame added to the controller's model at the tool's contact point.
@@ -326,7 +326,7 @@ class MujocoArmWorld(ArmWorld):
         n = axis.normal_in_world
         force = w.normal_force()
         self._n, self._contacts = n, force.contacts
-        self._state = AxisState(axis.x, -axis.gain * float(n @ v_c), -force.force)
+        self._state = AxisState(axis.x, -axis.gain * float(n.dot(v_c)), -force.force)
 
 
 class MujocoPlant(ArmPlant):

@@ -273,11 +273,15 @@ class Box(Workpiece):
         (a non-finite point takes them, as the zeros of ``R`` turn it into NaN).
         """
         R = self._R
-        v = np.asarray(p_in_world, dtype=float) - self._c
-        q0, q1, q2 = v.tolist()
-        aligned = self._aligned and math.isfinite(q0 + q1 + q2)
+        p = np.asarray(p_in_world, dtype=float)
+        aligned = False
+        if self._aligned:
+            p0, p1, p2 = p.tolist()
+            c0, c1, c2 = self.center
+            q0, q1, q2 = p0 - c0, p1 - c1, p2 - c2
+            aligned = math.isfinite(q0 + q1 + q2)
         if not aligned:
-            q0, q1, q2 = (R.T @ v).tolist()
+            q0, q1, q2 = (R.T @ (p - self._c)).tolist()
         h0, h1, h2 = self.half_sizes
         a0, a1, a2 = abs(q0) - h0, abs(q1) - h1, abs(q2) - h2
         if a0 > 0.0 or a1 > 0.0 or a2 > 0.0:
@@ -450,21 +454,23 @@ def _corner_axis(normals: list[np.ndarray], friction: float,
                  ) -> tuple[np.ndarray, float, float] | None:
     """The axis, gain and projection ``(u, G, gamma)`` of several parts' normals.
 
-    As in :func:`contact_axis`; None where ``G`` is below :data:`MIN_AXIS_GAIN`.
+    As in :func:`contact_axis`; None where ``G`` is below :data:`MIN_AXIS_GAIN`. In plain
+    floats: the sums, products and quotients of the arrays' own arithmetic.
     """
-    g = normals[0] + normals[1]
-    for m in normals[2:]:
-        g = g + m
-    norm = math.sqrt(float(g.dot(g)))
+    rows = [m.tolist() for m in normals]
+    g0, g1, g2 = rows[0]
+    for m0, m1, m2 in rows[1:]:
+        g0, g1, g2 = g0 + m0, g1 + m1, g2 + m2
+    norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
     if norm < MIN_AXIS_GAIN:
         return None
-    u = g / norm
+    u0, u1, u2 = g0 / norm, g1 / norm, g2 / norm
     gamma = 1.0
-    for m in normals:
-        c = float(m.dot(u))
+    for m0, m1, m2 in rows:
+        c = m0 * u0 + m1 * u1 + m2 * u2
         c -= friction * math.sqrt(max(1.0 - c * c, 0.0))
         gamma = min(gamma, max(c, MIN_PROJECTION))
-    return u, norm, gamma
+    return np.array([u0, u1, u2]), norm, gamma
 
 
 def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: float,

@@ -261,7 +261,7 @@ class ADPGaussianProcess:
         else:
             PA = np.dot(Ks, FA)  # (2, r + 1): projections and the mean
             P = PA[:, :r]
-            g = (P @ P.T).ravel().tolist()
+            g = P.dot(P.T).ravel().tolist()
             m = PA[:, r].tolist()
         return (m[0], m[1], *chol2_values(g00 - g[0], -g[1], g11 - g[3]))
 

@@ -368,10 +368,10 @@ class VaryingCoefficientGP:
             m = (Pb @ self._alpha).tolist()  # exact means: c_0, c_1, c_2, k . alpha
             g = (Pb @ (self._Kinv @ Pb.T)).ravel().tolist()
         else:
-            PA = Pb @ FA  # (4, r + 1): the projections, and the exact means in the last column
+            PA = Pb.dot(FA)  # (4, r + 1): the projections, and the exact means in the last column
             m = PA[:, -1].tolist()
             P = PA[:, :-1]
-            g = (P @ P.T).ravel().tolist()
+            g = P.dot(P.T).ravel().tolist()
         v0 = a1s - g[0]  # g: the 4x4 Gram matrix, row-major
         var = a1s * x * x + a2s * xdot * xdot - g[15]
         return (m[0], m[1], m[2], v0 if v0 > 0.0 else 0.0, -2.0 * g[4], -2.0 * (g[8] + g[5]),

@@ -365,7 +365,7 @@ class ArmPlant(AxisPlant):
     def divergence(self) -> str | None:
         """The axis checks of :class:`AxisPlant`, plus finite joint positions and velocities."""
         q, v = self.world.q, self.world.v
-        if not math.isfinite(float(np.add.reduce(q)) + float(np.add.reduce(v))):
+        if not math.isfinite(sum(q.tolist()) + sum(v.tolist())):  # any NaN or inf: not finite
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 return "joint positions or velocities are non-finite"
         return super().divergence()

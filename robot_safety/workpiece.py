@@ -269,8 +269,8 @@ class Box(Workpiece):
         """The box's exact signed distance and outward normal (see the class docstring).
 
         In plain floats (numpy's calls on 3-vectors cost ten times more here). A box along the
-        world axes skips the rotation: its products with the identity give the same floats
-        (a non-finite point takes them, as the zeros of ``R`` turn it into NaN).
+        world axes skips the rotation, whose products with the identity give the same floats;
+        a non-finite point still goes through it (its zeros turn an infinity into NaN).
         """
         R = self._R
         p = np.asarray(p_in_world, dtype=float)

@@ -8,7 +8,8 @@ from _numerics import U, form_tolerance, mean_tolerance, vc_rows
 
 from robot_safety.config import build_config
 from robot_safety.filters import make_filter
-from robot_safety.filters.base import StepRecord
+from robot_safety.filters.base import FilterOutput, StepRecord
+from robot_safety.filters.force_bound import JITTER_SIGMAS, JITTER_WINDOW
 from robot_safety.filters.safeguard import Safeguard
 from robot_safety.force_bound import ForceLowerBound, hocbf_terms
 from robot_safety.gp.varying import FitGrid, VaryingCoefficientGP
@@ -605,8 +606,9 @@ def test_the_step_is_the_inspectable_problem_solved(rng):
 def test_position_noise_lowers_the_barrier_by_beta_sigma_times_its_slope(name):
     """On the 1-D point mass, a penetration noise sigma_x evaluates the barrier beta sigma_x
     |h_0'| below the measurement, in h_0 and in psi; a rate noise sigma_v lowers psi by
-    beta sigma_v |h_0'| / alpha_1 more. Nothing else of the terms changes."""
-    cfg = fb_cfg()
+    beta sigma_v |h_0'| / alpha_1 more. Nothing else of the terms changes. (Without the
+    reading's share, ``force_bound.reading_robust = false``: the next test has it.)"""
+    cfg = fb_cfg(force_bound={"reading_robust": False})
     beta = cfg.force_bound.beta
     sx, sv = 1e-4, 1e-2
     clean = make_filter(name, cfg, mass=1.0, axis_noise_std=(0.0, 0.0))
@@ -625,6 +627,37 @@ def test_position_noise_lowers_the_barrier_by_beta_sigma_times_its_slope(name):
         assert t2.psi - t1.psi == pytest.approx(-beta * sv * slope / clean.alpha1, rel=1e-9)
         # the step solved uses the same barrier value
         assert noisy.filter(meas, 0.0).h == t1.h0
+
+
+@pytest.mark.parametrize("name", ["gpcbf", "gpracbf"])
+def test_where_the_reading_caps_the_rate_the_barrier_carries_the_readings_noise(name):
+    """Where the reading caps the rate (in contact, a reading out of the noise, the penetration's
+    noise through ``kappa`` beyond the reading's) the barrier is lowered by ``beta sigma_f``
+    instead of ``beta sigma_x |h_0'|`` if that is smaller, in ``h_0`` and ``psi``: the cap holds
+    the limit on the reading there, whatever the bound's value. Where it does not act (free
+    space, a reading in the noise, ``force_bound.measured_cap = false`` or ``reading_robust =
+    false``) the penetration's noise counts as before; the step solved uses the same value."""
+    cfg = fb_cfg()
+    beta, sx, sigma_f = cfg.force_bound.beta, 1e-4, 0.02
+    clean = make_filter(name, cfg, mass=1.0, axis_noise_std=(0.0, 0.0), force_noise_std=sigma_f)
+    noisy = make_filter(name, cfg, mass=1.0, axis_noise_std=(sx, 0.0), force_noise_std=sigma_f)
+    off = [make_filter(name, fb_cfg(force_bound={key: False}), mass=1.0,
+                       axis_noise_std=(sx, 0.0), force_noise_std=sigma_f)
+           for key in ("measured_cap", "reading_robust")]
+    for x, f, caps in ((0.004, -3.0, True), (0.01, -6.0, True), (0.004, -0.5 * sigma_f, False),
+                       (-0.001, -3.0, False)):
+        meas = AxisState(x, 0.01, f)
+        t0, t1 = clean.terms(meas), noisy.terms(meas)
+        slope = abs(t0.dh0)
+        assert sx * slope > sigma_f  # the joints' noise is the larger here
+        assert (noisy.reading_cap(x + noisy.shift, f, t1.dh0) is not None) is caps
+        drop = beta * (sigma_f if caps else sx * slope)
+        assert t1.h0 - t0.h0 == pytest.approx(-drop, rel=1e-9)
+        assert t1.psi - t0.psi == pytest.approx(-drop, rel=1e-9)
+        assert noisy.filter(meas, 0.0).h == t1.h0
+        for other in off:
+            t2 = other.terms(meas)
+            assert t2.h0 - t0.h0 == pytest.approx(-beta * sx * slope, rel=1e-9)
 
 
 @pytest.mark.parametrize("dh0", [50.0, 0.0, -200.0])
@@ -655,13 +688,15 @@ def test_the_damping_force_is_kept_within_the_margin_where_the_bound_is_flat_or_
 
 def test_the_reading_caps_the_rate_near_the_limit_whatever_the_bound_says():
     """In contact the force reading bounds the rate on its own: ``xdot <= a (f - f_limit -
-    beta sigma_f) / kappa`` with ``a = alpha_1 / (1 + alpha_1 tau)`` and ``kappa`` twice the
+    beta sigma_f - 4 s) / kappa`` with ``a = alpha_1 / (1 + alpha_1 tau)``, ``s`` the TRUE
+    force's jitter (the noise's size before any is measured) and ``kappa`` twice the
     bound's slope, as a velocity barrier (slope ``-a``), where the penetration's noise through
     ``kappa`` exceeds the reading's. A bound that claims 2 N of margin while the sensor reads
-    0.1 N from the limit: the most the input may ask decelerates the axis onto that rate; past
-    the limit it pulls out; out of contact (a reading in the noise), with a penetration whose
-    noise through ``kappa`` is within the reading's, and with ``force_bound.measured_cap =
-    false`` it caps nothing."""
+    0.1 N from the limit: the most the input may ask decelerates the axis onto that rate (0.1
+    N is within the cap's offset: it pulls out, as past the limit); 0.2 N from it the cap
+    admits a rate in; out of contact (a reading in the noise), with a penetration whose noise
+    through ``kappa`` is within the reading's, and with ``force_bound.measured_cap = false``
+    it caps nothing."""
     cfg = fb_cfg()
     filt = make_filter("gpcbf", cfg, mass=1.0)
     filt.reset_episode()
@@ -670,12 +705,14 @@ def test_the_reading_caps_the_rate_near_the_limit_whatever_the_bound_says():
     x, v, dh0 = 0.004, 0.002, -2.0e4
     terms = (2.0, dh0, 0.0, 2.0 + dh0 * v / filt.alpha1)  # an optimistic bound: 2 N of margin
     a = filt.alpha1  # no sensor lag
+    offset = beta * sigma_f + JITTER_SIGMAS * filt.force_jitter()  # no jitter measured yet
+    assert filt.force_jitter() == sigma_f
     for f in (-7.9, -8.1):
         cap = filt._problem(AxisState(x - filt.shift, v, f), x, 50.0, terms)
-        v_f = a * (f - filt.f_limit - beta * sigma_f) / (2.0 * abs(dh0))
+        v_f = a * (f - filt.f_limit - offset) / (2.0 * abs(dh0))
         assert (cap.u_max + f) / 1.0 == pytest.approx(gain * (v_f - v) - a * v, rel=1e-9)
         assert cap.u_max + f < 0.0  # decelerates (and past the limit the target rate is < 0)
-    assert filt.measured_speed(-7.9, dh0)[0] > 0.0 > filt.measured_speed(-8.1, dh0)[0]
+    assert filt.measured_speed(-7.8, dh0)[0] > 0.0 > filt.measured_speed(-7.9, dh0)[0]
     assert filt.measured_speed(-0.5 * sigma_f, dh0) is None  # out of contact
     filt.sigma_x = 0.0  # a penetration without noise: the bound has no errors in its variables
     assert filt.measured_speed(-7.9, dh0) is None
@@ -685,6 +722,48 @@ def test_the_reading_caps_the_rate_near_the_limit_whatever_the_bound_says():
     off.reset_episode()
     free = off._problem(AxisState(x - off.shift, v, -7.9), x, 50.0, terms)
     assert free.u_max + -7.9 > 0.0
+
+
+def test_the_jitter_is_the_readings_spread_beyond_the_noise(rng):
+    """``force_jitter`` is ``sqrt(var - sigma_f^2)`` of the last ``JITTER_WINDOW`` readings in
+    contact under the filter's own command (the running sums against numpy's variance of the
+    window, over a press whose force ramps, then jitters at a known spread); the noise's size
+    before the window is full; a reading out of contact or a step of the fallback starts it
+    again. Fed a TRUE force jittering at 0.03 N under 0.02 N of noise, it reads 0.03 N."""
+    filt = make_filter("gpcbf", fb_cfg(), mass=1.0)
+    filt.reset_episode()
+    sigma_f = 0.02
+    filt.force_noise_std = sigma_f
+    own, fallback = FilterOutput(0.0, True, 0.0, 0.0), FilterOutput(0.0, True, 0.0, 0.0, mode=1)
+
+    def feed(forces, out=own):
+        for f in forces:
+            filt.observe(AxisState(0.001, 0.0, float(f)), out)
+
+    ramp = np.linspace(-0.5, -7.9, 300) + sigma_f * rng.standard_normal(300)
+    feed(ramp[:JITTER_WINDOW - 1])
+    assert filt.force_jitter() == sigma_f  # not measured yet
+    feed(ramp[JITTER_WINDOW - 1:])
+    window = ramp[-JITTER_WINDOW:]
+    expected = math.sqrt(max(np.var(window, ddof=1) - sigma_f ** 2, 0.0))
+    assert filt.force_jitter() == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert filt.force_jitter() > 0.05  # a ramp counts: 0.25 N within the window
+    spread = -7.9 + 0.03 * rng.standard_normal(20000) + sigma_f * rng.standard_normal(20000)
+    estimates = []
+    for i in range(0, len(spread), JITTER_WINDOW):
+        feed(spread[i:i + JITTER_WINDOW])
+        window = spread[i:i + JITTER_WINDOW]
+        expected = math.sqrt(max(np.var(window, ddof=1) - sigma_f ** 2, 0.0))
+        assert filt.force_jitter() == pytest.approx(expected, rel=1e-9, abs=1e-12)
+        estimates.append(filt.force_jitter() ** 2)
+    assert math.sqrt(np.mean(estimates)) == pytest.approx(0.03, rel=0.05)
+    feed([-0.5 * sigma_f])  # out of contact: the window starts again
+    assert filt.force_jitter() == sigma_f
+    feed(spread[:JITTER_WINDOW])
+    expected = math.sqrt(max(np.var(spread[:JITTER_WINDOW], ddof=1) - sigma_f ** 2, 0.0))
+    assert filt.force_jitter() == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    feed([-7.9], fallback)  # the fallback's step: the same
+    assert filt.force_jitter() == sigma_f
 
 
 def test_the_rate_cap_takes_out_what_pushes_the_axis_beyond_its_model():

@@ -337,6 +337,32 @@ def test_a_stiff_part_under_position_noise_is_held_on_the_reading():
     assert s.max_violation_all_episodes_N > SENSOR_NOISE
 
 
+@pytest.mark.slow
+def test_a_stiff_part_on_the_arm_is_pressed_to_the_readings_resolution(monkeypatch):
+    """The Panda on KV 1e5/200 (6.9 um of penetration noise along its tool axis: 0.7 N of
+    spring force). Robust to that noise the barrier kept 1.2 N of margin; where the reading
+    caps the rate it carries the reading's noise instead, and the cap keeps its fixed point
+    four jitter std-devs inside the limit (the TRUE force's own spread there, ~0.03 N, which
+    the joints' velocity noise drives through the speed barrier). GPRaCBF is safe over every
+    step of every episode, completes and keeps less than 0.3 N of mean margin; without the
+    jitter's share the same run passes the limit in its reported episode by more than the
+    sensor's noise (measured: 0.031 N), and without the reading's share it keeps over 0.9 N."""
+    from robot_safety.filters import force_bound
+
+    sets = ["replay.enabled=false", "contact.true.law=kelvin_voigt", "contact.true.n=1.0",
+            "contact.true.k=1e5", "contact.true.b=200"]
+    cfg = load_config("panda_case2", sets)
+    s = summarize(run_filter(cfg, "gpracbf"), cfg.f_limit)
+    assert s.completed
+    assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
+    assert s.constrained_mean_margin_N < 0.3
+    robust = load_config("panda_case2", [*sets, "force_bound.reading_robust=false"])
+    assert summarize(run_filter(robust, "gpracbf"), cfg.f_limit).constrained_mean_margin_N > 0.9
+    monkeypatch.setattr(force_bound, "JITTER_SIGMAS", 0.0)
+    s = summarize(run_filter(cfg, "gpracbf"), cfg.f_limit)
+    assert s.max_violation_all_episodes_N > SENSOR_NOISE
+
+
 @pytest.mark.parametrize("k, b", [(1e5, 30.0), (1e5, 200.0), (1000.0, 80.0)])
 def test_the_onset_free_bound_holds_where_the_position_is_noisy(k, b):
     """On a stiff part a few micrometres of position noise are newtons of spring force: the

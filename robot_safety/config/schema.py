@@ -189,10 +189,17 @@ class ForceBoundConfig:
     explore_margin: float = _f(0.0, doc="force beyond the deepest sample the bound is trusted "
                                "at full speed (0: up to the data) [N]", ge=0.0)
     measured_cap: bool = _f(True, doc="in contact, also cap the penetration rate on the force "
-                            "sensor: xdot <= alpha_1 (f_meas - f_limit - beta sigma_f) / kappa "
-                            "with kappa twice the steepest slope of the bound, where the "
-                            "penetration's noise through kappa exceeds the reading's (a stiff "
-                            "part's limit held on the reading, not on its noisy penetration)")
+                            "sensor: xdot <= alpha_1 (f_meas - f_limit - beta sigma_f - 4 s) / "
+                            "kappa with s the TRUE force's jitter (the readings' spread beyond "
+                            "the noise) and kappa twice the steepest slope of the bound, where "
+                            "the penetration's noise through kappa exceeds the reading's (a "
+                            "stiff part's limit held on the reading, not on its noisy "
+                            "penetration)")
+    reading_robust: bool = _f(True, doc="where the reading caps the rate (measured_cap), the "
+                              "barrier is robust to the reading's noise (beta sigma_f) instead "
+                              "of the penetration's seen through the bound's slope (beta "
+                              "sigma_x |h_0'|), if smaller: a stiff part is pressed to the "
+                              "reading's resolution, not the joints'")
     impact_budget: float = _f(1.0, doc="force a contact may overshoot its detection by where "
                               "the data know the contact point: the contact speed keeps k v tau "
                               "+ b v within it (explore_speed where they do not) [N]", gt=0.0)

@@ -37,7 +37,9 @@ What the guarantee assumes is checked on the running system (docs/method.md §14
   (:mod:`robot_safety.filters.safeguard`) and takes over when they disagree; where the
   penetration is the noisier reading of the force (a stiff part on an arm's joints), the rate
   in contact is also capped on the force sensor (:meth:`ForceBoundFilter.measured_speed`), so
-  that a bound too optimistic at its data's edge cannot carry the tool over the limit.
+  that a bound too optimistic at its data's edge cannot carry the tool over the limit; there
+  the barrier carries the reading's noise, not the joints' (``force_bound.reading_robust``),
+  and the cap stays four measured jitter std-devs of the TRUE force inside the limit.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ import logging
 import math
 from collections import deque
 from dataclasses import dataclass
+from types import EllipsisType
 
 import numpy as np
 
@@ -92,6 +95,15 @@ ONSET_SD_RATIO: float = 2.0
 
 #: Factor on the bound's steepest slope that the measured rate cap takes as the force's.
 SLOPE_FACTOR: float = 2.0
+
+#: Readings [steps] over which the rate cap measures the TRUE force's own jitter in contact:
+#: the spread of the readings beyond the sensor's noise (the loop's response to the
+#: joints' velocity noise: ~0.03 N std-dev at the limit of a 1e5 N/m part on the Panda).
+JITTER_WINDOW: int = 50
+
+#: The rate cap keeps its fixed point this many jitter std-devs inside the limit (a Gaussian
+#: jitter passes it in 3e-5 of the steps).
+JITTER_SIGMAS: float = 4.0
 
 #: The tare's noise estimate beyond this many times the declared std-dev fails the check [-].
 #: From 50 readings of white noise the estimate's relative std-dev is 0.16 and it exceeds 1.5
@@ -407,6 +419,8 @@ class ForceBoundFilter(SafetyFilter):
         self._tare_logged = False  # the current episode's tare is in tare_history
         # free-space readings (x' < 0) for the surface check
         self._free: deque[float] = deque(maxlen=10)
+        self._recent: deque[float] = deque(maxlen=JITTER_WINDOW)
+        self._recent_sum = self._recent_sq = 0.0
         self.surface_events = 0
         # steps (over every episode) the reading's rate cap set the speed, the reading was a
         # bound on several contacts (AxisState.projection < 1), and its smallest projection
@@ -698,6 +712,8 @@ class ForceBoundFilter(SafetyFilter):
         self.bias = 0.0
         self._tare_logged = False
         self._free.clear()
+        self._recent.clear()
+        self._recent_sum = self._recent_sq = 0.0
         self._episode.clear()
         self._learned_upto = 0
         self._felt = None
@@ -813,19 +829,42 @@ class ForceBoundFilter(SafetyFilter):
         if sl is None:
             sl = self.force_gp.stiffness_slice(max(x, 0.0))
         m, v = sl.mean.tolist(), sl.var.tolist()
-        return HOCBFTerms(*self._terms(x, meas.xdot, *self.bound.values(x, *m, *v)))
+        value, dl, ddl = self.bound.values(x, *m, *v)
+        cap = self.reading_cap(x, meas.f, dl, meas.projection)
+        return HOCBFTerms(*self._terms(x, meas.xdot, value, dl, ddl, cap, meas.projection))
 
     def _terms(self, x: float, v: float, value: float, dl: float, ddl: float,
+               cap: tuple[float, float] | None = None, projection: float = 1.0,
                ) -> tuple[float, float, float, float]:
-        """``(h0, h0', h0'', psi)`` at ``x'`` from the bound's value and derivatives."""
+        """``(h0, h0', h0'', psi)`` at ``x'`` from the bound's value and derivatives.
+
+        Both lowered by ``beta`` of the penetration's noise seen through the slope, ``sigma_x
+        |h_0'|``; where the reading caps the rate (``cap``, :meth:`reading_cap`) by ``beta``
+        of the reading's noise instead, if that is smaller: there the reading holds the limit
+        whatever the bound's value, and the joints' noise is not the barrier's to carry.
+        """
         h0 = value - self.f_limit
         psi = h0 + dl * v / self.alpha1
         if self.sigma_x == 0.0 and self.sigma_v == 0.0:
             return h0, dl, ddl, psi
         slope = abs(dl)
         beta = self.cfg.beta
-        dx = beta * self.sigma_x * slope
+        noise = self.sigma_x * slope
+        if cap is not None and self.cfg.reading_robust:
+            noise = min(noise, max(self.force_noise_std, 1e-6) / min(projection, 1.0))
+        dx = beta * noise
         return h0 - dx, dl, ddl, psi - dx - beta * self.sigma_v * slope / self.alpha1
+
+    def reading_cap(self, x: float, f: float, dh0: float, projection: float = 1.0,
+                    ) -> tuple[float, float] | None:
+        """The reading's rate cap at ``x'`` with the reading ``f``, or None where it does not act.
+
+        :meth:`measured_speed` in contact (``x' > 0``) once the tare is taken, with
+        ``force_bound.measured_cap``.
+        """
+        if not (self.cfg.measured_cap and x > 0.0) or self.taring(x):
+            return None
+        return self.measured_speed(f, dh0, projection)
 
     def build(self, meas: AxisState, u_nom: float, sl: StiffnessSlice | None = None,
               ) -> tuple[ScalarSafetyProblem, HOCBFTerms]:
@@ -835,8 +874,13 @@ class ForceBoundFilter(SafetyFilter):
         return self._problem(meas, meas.x + self.shift, u_nom, terms), t
 
     def _problem(self, meas: AxisState, x: float, u_nom: float,
-                 t: tuple[float, float, float, float]) -> ScalarSafetyProblem:
-        """The SOCP from the barrier terms ``(h0, h0', h0'', psi)`` (see the module docstring)."""
+                 t: tuple[float, float, float, float],
+                 cap: tuple[float, float] | None | EllipsisType = ...) -> ScalarSafetyProblem:
+        """The SOCP from the barrier terms ``(h0, h0', h0'', psi)`` (see the module docstring).
+
+        ``cap``: the reading's rate cap if already found (:meth:`reading_cap`; found here by
+        default).
+        """
         _, dh0, ddh0, psi = t
         v, f, mass, alpha1, alpha2 = meas.xdot, meas.f, self.mass, self.alpha1, self.alpha2
         waiting = self.taring(x)
@@ -871,15 +915,14 @@ class ForceBoundFilter(SafetyFilter):
                     if v_d < v_max:
                         v_max, dv_max = v_d, (dh0 if t[0] > 0.0 else 0.0) / b - h0 * db / (b * b)
             push = 0.0
-            if self.cfg.measured_cap and x > 0.0 and not waiting:
-                v_f = self.measured_speed(f, dh0, meas.projection)
-                if v_f is not None and v_f[0] < v_max:
-                    v_max, dv_max = v_f
-                    self.cap_steps += 1
-                    # what pushes the axis in beyond its model right now (the GP's mean is
-                    # learned between episodes): a velocity barrier leaves it as overspeed
-                    # d / speed_gain, which at the limit of a stiff part is force
-                    push = max(self.recent_residual(m0, m1), 0.0)
+            v_f = self.reading_cap(x, f, dh0, meas.projection) if cap is ... else cap
+            if v_f is not None and v_f[0] < v_max:
+                v_max, dv_max = v_f
+                self.cap_steps += 1
+                # what pushes the axis in beyond its model right now (the GP's mean is
+                # learned between episodes): a velocity barrier leaves it as overspeed
+                # d / speed_gain, which at the limit of a stiff part is force
+                push = max(self.recent_residual(m0, m1), 0.0)
             u_cap = (self.cfg.speed_gain * (v_max - v) + dv_max * v - f / mass - m0 - push) / gain
             u_hi = min(u_hi, max(u_cap, self.u_min))
         ag = abs(g)
@@ -911,9 +954,12 @@ class ForceBoundFilter(SafetyFilter):
 
         With ``kappa`` an upper value of the force's slope ``|df/dx|`` (:data:`SLOPE_FACTOR`
         times the steeper of the bound's slope here and its steepest over the data) the
-        reading is at least ``d = (f - f_limit - beta sigma_f) / kappa`` from the limit in
-        penetration. The rate ``xdot <= alpha_1 d / (1 + alpha_1 tau)`` (``tau`` the sensor's
-        lag: the reading is that old) makes ``d`` decay at most exponentially: the TRUE force
+        reading is at least ``d = (f - f_limit - beta sigma_f - 4 s) / kappa`` from the limit
+        in penetration, ``s`` the TRUE force's own jitter (:meth:`force_jitter`,
+        :data:`JITTER_SIGMAS`): the cap's fixed point is that far inside the limit, so that
+        the force's motion about it, which the loop's noise drives, stays inside too. The
+        rate ``xdot <= alpha_1 d / (1 + alpha_1 tau)`` (``tau`` the sensor's lag: the reading
+        is that old) makes ``d`` decay at most exponentially: the TRUE force
         stays inside the limit as long as the slope is within ``kappa``, whatever the bound's
         value. Its slope along ``x`` is ``-alpha_1 / (1 + alpha_1 tau)`` (``d`` falls at most
         as fast as the tool moves in). On a stiff part the reading knows the penetration far
@@ -933,13 +979,15 @@ class ForceBoundFilter(SafetyFilter):
         if not f < -ONSET_SIGMAS * sigma_f:
             return None
         kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
+        jitter = self.force_jitter()  # of the readings as they come (a corner's: its bound)
         if projection < 1.0:
             kappa /= projection
             sigma_f /= projection
         elif not self.sigma_x * kappa > sigma_f:
             return None
         a = self.alpha1 / (1.0 + self.alpha1 * self._lag)
-        return a * (f - self.f_limit - self.cfg.beta * sigma_f) / kappa, -a
+        offset = self.cfg.beta * sigma_f + JITTER_SIGMAS * jitter
+        return a * (f - self.f_limit - offset) / kappa, -a
 
     def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
         """Build and solve; never raises on solver trouble (fallback, counted by the loop)."""
@@ -955,8 +1003,9 @@ class ForceBoundFilter(SafetyFilter):
             self._felt = None
         m0, m1, m2, v0, v1, v2, mu, sd = self.force_gp.query_values(x, v)
         value, dl, ddl = self.bound.values(x, m0, m1, m2, v0, v1, v2)
-        t = self._terms(x, v, value, dl, ddl)
-        prob = self._problem(meas, x, u_nom, t)
+        cap = self.reading_cap(x, meas.f, dl, meas.projection)
+        t = self._terms(x, v, value, dl, ddl, cap, meas.projection)
+        prob = self._problem(meas, x, u_nom, t, cap)
         try:
             sol = self._solve(prob)
         except Exception as exc:  # a backend failure must not stop the robot: fall back
@@ -1158,6 +1207,34 @@ class ForceBoundFilter(SafetyFilter):
             self.min_projection = min(self.min_projection, meas.projection)
         self._episode.append((meas.x, meas.xdot, meas.f, out.u,
                               sample_mode(out.mode, meas.law_sample)))
+        recent = self._recent
+        if out.mode == Mode.NORMAL and meas.f < -ONSET_SIGMAS * self.force_noise_std:
+            f = meas.f
+            if len(recent) == JITTER_WINDOW:
+                old = recent[0]
+                self._recent_sum -= old
+                self._recent_sq -= old * old
+            recent.append(f)
+            self._recent_sum += f
+            self._recent_sq += f * f
+        elif recent:
+            recent.clear()
+            self._recent_sum = self._recent_sq = 0.0
+
+    def force_jitter(self) -> float:
+        """The TRUE force's own spread in contact [N]: what the readings vary beyond the noise.
+
+        ``sqrt(var - sigma_f^2)`` over the last :data:`JITTER_WINDOW` readings in contact under
+        the filter's own command (a ramp counts too: conservative while the force changes);
+        ``sigma_f`` until the window is full (nothing measured yet: as large as the noise).
+        """
+        n = len(self._recent)
+        sigma_f = max(self.force_noise_std, 1e-6)
+        if n < JITTER_WINDOW:
+            return sigma_f
+        mean = self._recent_sum / n
+        var = max(self._recent_sq / n - mean * mean, 0.0) * n / (n - 1)
+        return math.sqrt(max(var - sigma_f * sigma_f, 0.0))
 
     def relearn_online(self, meas: AxisState) -> bool:
         """Re-fit on the episode's data so far while the safeguard holds; True to take over.
@@ -1187,7 +1264,8 @@ class ForceBoundFilter(SafetyFilter):
         sl = self.force_gp.stiffness_slice(max(x, 0.0))
         m, var = sl.mean.tolist(), sl.var.tolist()
         value, dl, _ = self.bound.values(x, *m, *var)
-        h0 = self._terms(x, meas.xdot, value, dl, 0.0)[0]
+        cap = self.reading_cap(x, meas.f, dl, meas.projection)
+        h0 = self._terms(x, meas.xdot, value, dl, 0.0, cap, meas.projection)[0]
         f_mean = guard.f_mean if guard is not None else meas.f
         threshold = guard.threshold if guard is not None else 0.0
         return (h0 > 0.0 and self.damping_ok

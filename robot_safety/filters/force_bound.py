@@ -851,9 +851,14 @@ class ForceBoundFilter(SafetyFilter):
         beta = self.cfg.beta
         noise = self.sigma_x * slope
         if cap is not None and self.cfg.reading_robust:
-            noise = min(noise, max(self.force_noise_std, 1e-6) / min(projection, 1.0))
+            noise = min(noise, self._reading_noise(projection))
         dx = beta * noise
         return h0 - dx, dl, ddl, psi - dx - beta * self.sigma_v * slope / self.alpha1
+
+    def _reading_noise(self, projection: float) -> float:
+        """The reading's noise std-dev [N], ``1 / projection`` times the sensor's for a bound."""
+        sigma_f = max(self.force_noise_std, 1e-6)
+        return sigma_f / projection if projection < 1.0 else sigma_f
 
     def reading_cap(self, x: float, f: float, dh0: float, projection: float = 1.0,
                     ) -> tuple[float, float] | None:
@@ -979,14 +984,14 @@ class ForceBoundFilter(SafetyFilter):
         if not f < -ONSET_SIGMAS * sigma_f:
             return None
         kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
-        jitter = self.force_jitter()  # of the readings as they come (a corner's: its bound)
         if projection < 1.0:
             kappa /= projection
-            sigma_f /= projection
         elif not self.sigma_x * kappa > sigma_f:
             return None
         a = self.alpha1 / (1.0 + self.alpha1 * self._lag)
-        offset = self.cfg.beta * sigma_f + JITTER_SIGMAS * jitter
+        # the jitter of the readings as they come (a corner's: of its bound)
+        offset = (self.cfg.beta * self._reading_noise(projection)
+                  + JITTER_SIGMAS * self.force_jitter())
         return a * (f - self.f_limit - offset) / kappa, -a
 
     def solve(self, meas: AxisState, u_nom: float) -> FilterOutput:
@@ -1209,11 +1214,11 @@ class ForceBoundFilter(SafetyFilter):
                               sample_mode(out.mode, meas.law_sample)))
         recent = self._recent
         if out.mode == Mode.NORMAL and meas.f < -ONSET_SIGMAS * self.force_noise_std:
-            f = meas.f
-            if len(recent) == JITTER_WINDOW:
+            if len(recent) == JITTER_WINDOW:  # the oldest leaves the sums
                 old = recent[0]
                 self._recent_sum -= old
                 self._recent_sq -= old * old
+            f = meas.f
             recent.append(f)
             self._recent_sum += f
             self._recent_sq += f * f

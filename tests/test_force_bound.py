@@ -729,39 +729,50 @@ def test_the_jitter_is_the_readings_spread_beyond_the_noise(rng):
     contact under the filter's own command (the running sums against numpy's variance of the
     window, over a press whose force ramps, then jitters at a known spread); the noise's size
     before the window is full; a reading out of contact or a step of the fallback starts it
-    again. Fed a TRUE force jittering at 0.03 N under 0.02 N of noise, it reads 0.03 N."""
+    again. Fed a TRUE force jittering at 0.03 N under 0.02 N of noise, it reads 0.03 N.
+
+    The comparison is on the squared jitter, within the running sums' rounding: each reading
+    fed adds and removes one term of sums at most ``W f_max^2`` in size, so after ``K``
+    readings the variance is off by at most about ``3 K eps f_max^2`` (the mean's square
+    included), far above numpy's own pairwise error and far below the 1e-4 N^2 compared."""
     filt = make_filter("gpcbf", fb_cfg(), mass=1.0)
     filt.reset_episode()
     sigma_f = 0.02
     filt.force_noise_std = sigma_f
     own, fallback = FilterOutput(0.0, True, 0.0, 0.0), FilterOutput(0.0, True, 0.0, 0.0, mode=1)
+    fed = 0
 
     def feed(forces, out=own):
+        nonlocal fed
         for f in forces:
             filt.observe(AxisState(0.001, 0.0, float(f)), out)
+        fed += len(forces)
+
+    def assert_reads(window):
+        f_max = float(np.max(np.abs(window)))
+        tol = 4.0 * (fed + JITTER_WINDOW) * np.finfo(float).eps * f_max ** 2
+        expected = max(np.var(window, ddof=1) - sigma_f ** 2, 0.0)
+        assert abs(filt.force_jitter() ** 2 - expected) <= tol
 
     ramp = np.linspace(-0.5, -7.9, 300) + sigma_f * rng.standard_normal(300)
     feed(ramp[:JITTER_WINDOW - 1])
     assert filt.force_jitter() == sigma_f  # not measured yet
     feed(ramp[JITTER_WINDOW - 1:])
-    window = ramp[-JITTER_WINDOW:]
-    expected = math.sqrt(max(np.var(window, ddof=1) - sigma_f ** 2, 0.0))
-    assert filt.force_jitter() == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert_reads(ramp[-JITTER_WINDOW:])
     assert filt.force_jitter() > 0.05  # a ramp counts: 0.25 N within the window
     spread = -7.9 + 0.03 * rng.standard_normal(20000) + sigma_f * rng.standard_normal(20000)
     estimates = []
     for i in range(0, len(spread), JITTER_WINDOW):
         feed(spread[i:i + JITTER_WINDOW])
-        window = spread[i:i + JITTER_WINDOW]
-        expected = math.sqrt(max(np.var(window, ddof=1) - sigma_f ** 2, 0.0))
-        assert filt.force_jitter() == pytest.approx(expected, rel=1e-9, abs=1e-12)
+        assert_reads(spread[i:i + JITTER_WINDOW])
         estimates.append(filt.force_jitter() ** 2)
+    # 400 windows: the mean squared estimate's relative std-dev is about 1.4 %, 0.7 % on its
+    # root, so 5 % is seven std-devs
     assert math.sqrt(np.mean(estimates)) == pytest.approx(0.03, rel=0.05)
     feed([-0.5 * sigma_f])  # out of contact: the window starts again
     assert filt.force_jitter() == sigma_f
     feed(spread[:JITTER_WINDOW])
-    expected = math.sqrt(max(np.var(spread[:JITTER_WINDOW], ddof=1) - sigma_f ** 2, 0.0))
-    assert filt.force_jitter() == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert_reads(spread[:JITTER_WINDOW])
     feed([-7.9], fallback)  # the fallback's step: the same
     assert filt.force_jitter() == sigma_f
 

@@ -660,6 +660,38 @@ def test_where_the_reading_caps_the_rate_the_barrier_carries_the_readings_noise(
             assert t2.h0 - t0.h0 == pytest.approx(-beta * sx * slope, rel=1e-9)
 
 
+@pytest.mark.parametrize("margin", [0.0, 0.5, 2.0])
+def test_the_reading_caps_the_rate_beyond_the_bounds_reach(margin, rng):
+    """``reach_depth`` is where the static bound reaches ``extrapolation_margin`` of force past
+    the most negative sample (the deepest sample's penetration for a zero margin; 0 without
+    samples). Beyond it the reading caps the rate wherever it is in contact, on a plant
+    whose penetration has no noise too; within it that plant is left to the bound."""
+    cfg = fb_cfg(force_bound={"extrapolation_margin": margin})
+    filt = make_filter("gpcbf", cfg, mass=1.0, force_noise_std=0.02)
+    filt.reset_episode()
+    assert filt.x_reach == 0.0  # no samples: nothing is within reach
+    assert filt.reading_cap(0.001, -1.0, -1000.0) is not None
+    S = np.column_stack([rng.uniform(0.0, 3e-3, 120), np.zeros(120)])
+    F = -1500.0 * S[:, 0] + 0.02 * rng.standard_normal(120)
+    filt.load_data(S, F, S, np.zeros(120), np.zeros(120), shift=0.0)
+    filt.reset_episode()
+    x_deep = float(np.max(filt.force_gp.S[:, 0]))
+    reach = filt.x_reach
+    if margin == 0.0:
+        assert reach == x_deep
+    else:
+        value = float(filt.bound.static_value_at(np.array([reach]))[0])
+        assert value == pytest.approx(float(np.min(F)) - margin, abs=1e-9)
+        assert reach > x_deep
+    for x in (0.5 * reach, reach * (1.0 - 1e-9)):
+        assert filt.reading_cap(x, -3.0, filt.bound.static(x).dl) is None
+    x = reach * 1.01 + 1e-6
+    dh0 = filt.bound.static(x).dl
+    assert filt.reading_cap(x, -3.0, dh0) == filt.measured_speed(-3.0, dh0, beyond=True)
+    assert filt.reading_cap(x, -3.0, dh0) is not None
+    assert filt.reading_cap(x, -0.01, dh0) is None  # a reading in the noise: not in contact
+
+
 @pytest.mark.parametrize("dh0", [50.0, 0.0, -200.0])
 def test_the_damping_force_is_kept_within_the_margin_where_the_bound_is_flat_or_rises(dh0):
     """In contact the TRUE force is at least ``l(x') - b(x') xdot``: safe while ``b xdot <=

@@ -293,6 +293,38 @@ def test_the_onsets_jump_needs_an_approach():
                       3e-4, 1e-6) is None
 
 
+@pytest.mark.parametrize("name", ["gpcbf", "gpracbf"])
+def test_a_damped_parts_jump_is_not_learned_as_a_stiffness(name):
+    """KV 2000/150 approached from 2 mm at 5 mm/s: the force jumps by ``b xdot`` = 0.75 N at
+    the onset. The first approach's readings in the noise just after the estimated onset
+    (within its few microns of uncertainty, before the jump) are free space, not contact
+    data: with one of them beside the jump's first samples the likelihood fit read the step
+    as a stiffness error at the top of its grid (100 times the prior's, on a length scale of
+    0.6 mm), the bound swung by newtons between its samples, the damping it implied at
+    rates never seen reached 2e3 N s/m, and the damping check held the tool off the part in
+    every episode (no contact in 12). Now the first samples kept are the jump's, the
+    amplitude stays below the grid's top, and the filter presses safely and completes."""
+    cfg = load_config("paper_case2", ["replay.enabled=false", "filter.barrier=force_bound",
+                                      "contact.true.law=kelvin_voigt", "contact.true.n=1.0",
+                                      "contact.true.k=2000", "contact.true.b=150",
+                                      "point_mass.x0=-0.002", "seed=0"])
+    loop = closed_loop(cfg, name)
+    filt = loop.filt
+    ep, records = loop.run_episode(0, np.random.default_rng([cfg.seed, 0]))
+    filt.end_episode(records, loop.dt, np.random.default_rng([cfg.seed, 0]))
+    noise = cfg.point_mass.force_noise_std
+    S, F = filt.force_gp.S, filt._force_F
+    assert len(F) > 0
+    entering = S[:, 1] > 0.5 * cfg.force_bound.explore_speed
+    assert not np.any(entering & (F > -4.0 * noise))  # no reading in the noise at speed
+    top = 100.0 * filt.force_amplitudes[0]
+    assert filt.force_gp.amplitudes[0] < top
+    s = summarize(run_filter(cfg, name), cfg.f_limit)
+    assert s.completed
+    assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
+    assert s.constrained_mean_margin_N < 0.3  # it presses (the limit is 8 N away at rest)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["gpcbf", "gpracbf"])
 def test_a_damped_part_approached_from_free_space_is_pressed_safely(name):
@@ -311,6 +343,41 @@ def test_a_damped_part_approached_from_free_space_is_pressed_safely(name):
     assert s.completed
     assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
     assert s.constrained_mean_margin_N < 0.5  # it presses (the limit is 8 N away at rest)
+
+
+#: Two ``surfaces_1d`` draws whose first press went millimetres beyond the data: Hunt-Crossley
+#: n 0.92 (stiffening faster than a line at small penetration), 180 N s/m, the surface 0.06 mm
+#: farther, 0.0053 N of noise; and n 1.03, 104 N s/m, 0.07 mm closer, 0.043 N of noise.
+BEYOND_THE_DATA = {
+    "n 0.92": ["seed=588898721", "contact.true.n=0.9198134886292163",
+               "contact.true.k=1218.9426396556817", "contact.true.b=179.7972359978072",
+               "contact.surface_offset=-6.239337652659647e-05",
+               "point_mass.force_noise_std=0.005310780028641546"],
+    "n 1.03": ["seed=956545323", "contact.true.n=1.025052726843073",
+               "contact.true.k=924.1202963616456", "contact.true.b=103.93911473820901",
+               "contact.surface_offset=7.242471101626741e-05",
+               "point_mass.force_noise_std=0.04323648044450422"],
+}
+
+
+@pytest.mark.parametrize("case", sorted(BEYOND_THE_DATA))
+def test_beyond_the_bounds_reach_the_reading_holds_the_limit(case):
+    """Pressed 2-3 mm beyond its deepest sample, the bound is its prior's extrapolation, here
+    0.05-0.16 N above the TRUE force; the safeguard's test cannot see it at speed (the
+    damping's allowance ``b xdot``, 0.3 N at 5 mm/s, hides it) and sees it only as the tool
+    slows at the limit, after the crossing. Beyond ``force_bound.extrapolation_margin`` (0.5
+    N) of force past the data the reading caps the rate as well: GPCBF then keeps the TRUE
+    force inside the limit over every step of every episode and completes; with the margin
+    beyond the part's forces (the bound alone) the same run passes the limit (measured:
+    0.024 and 0.040 N)."""
+    sets = ["replay.enabled=false", *BEYOND_THE_DATA[case]]
+    cfg = load_config("surfaces_1d", sets)
+    s = summarize(run_filter(cfg, "gpcbf"), cfg.f_limit)
+    assert s.completed
+    assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
+    cfg = load_config("surfaces_1d", [*sets, "force_bound.extrapolation_margin=100"])
+    s = summarize(run_filter(cfg, "gpcbf"), cfg.f_limit)
+    assert s.violations_all_episodes > 0
 
 
 @pytest.mark.slow

@@ -188,6 +188,11 @@ class ForceBoundConfig:
                               "[m/s]", gt=0.0)
     explore_margin: float = _f(0.0, doc="force beyond the deepest sample the bound is trusted "
                                "at full speed (0: up to the data) [N]", ge=0.0)
+    extrapolation_margin: float = _f(0.5, doc="force beyond the most negative force sample up "
+                                     "to which the bound alone sets the rate in contact; "
+                                     "further (where the bound extrapolates its data) the "
+                                     "force reading caps it too, as measured_cap does (a "
+                                     "margin beyond the part's forces: never) [N]", ge=0.0)
     measured_cap: bool = _f(True, doc="in contact, also cap the penetration rate on the force "
                             "sensor: xdot <= alpha_1 (f_meas - f_limit - beta sigma_f - 4 s) / "
                             "kappa with s the TRUE force's jitter (the readings' spread beyond "

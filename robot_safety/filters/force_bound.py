@@ -407,6 +407,7 @@ class ForceBoundFilter(SafetyFilter):
         self.shift = cfg.surface_uncertainty  # x' = x + shift [m]
         self.damping = 0.0  # the largest damping alpha_1 is consistent with [N s/m]
         self.x_trust = 0.0  # full speed up to here (x' coordinates) [m]
+        self.x_reach = 0.0  # the bound alone sets the rate in contact up to here [m]
         self.contact_speed = cfg.explore_speed  # the rate a contact may start at [m/s]
         self.learning_status = "learning"
         self._previous: ForceLowerBound | None = None  # the bound before the last learning
@@ -632,11 +633,30 @@ class ForceBoundFilter(SafetyFilter):
         """
         if not len(self._force_F):
             return 0.0
+        return self._depth_beyond_data(self.cfg.explore_margin)
+
+    def reach_depth(self) -> float:
+        """``x'`` up to which the bound alone sets the rate in contact [m].
+
+        Where the bound reaches ``force_bound.extrapolation_margin`` of force beyond the most
+        negative sample (0 without samples): further, the bound
+        is the prior's extrapolation of data it has not seen, and the force reading caps the
+        rate too (:meth:`reading_cap`).
+        """
+        if not len(self._force_F):
+            return 0.0
+        return self._depth_beyond_data(self.cfg.extrapolation_margin)
+
+    def _depth_beyond_data(self, margin: float) -> float:
+        """``x'`` where the static bound reaches ``margin`` [N] beyond the most negative sample.
+
+        The deepest sample's penetration for ``margin <= 0``.
+        """
         x_deep = float(np.max(self.force_gp.S[:, 0]))
-        if self.cfg.explore_margin <= 0.0:
+        if margin <= 0.0:
             return max(x_deep, 0.0)
-        target = float(np.min(self._force_F)) - self.cfg.explore_margin
-        lo, hi = 0.0, max(1e-4, 1.5 * float(np.max(self.force_gp.S[:, 0])))
+        target = float(np.min(self._force_F)) - margin
+        lo, hi = 0.0, max(1e-4, 1.5 * x_deep)
         for _ in range(60):  # the bound falls with x: grow the bracket, then bisect
             if float(self.bound.static_value_at(np.array([hi]))[0]) <= target:
                 break
@@ -647,7 +667,7 @@ class ForceBoundFilter(SafetyFilter):
                 lo = mid
             else:
                 hi = mid
-        return lo
+        return max(lo, x_deep)
 
     def _floor_depth(self) -> float:
         """``c`` of the force floor: ``force_floor_onset`` over the data's stiffness [m].
@@ -668,6 +688,7 @@ class ForceBoundFilter(SafetyFilter):
         """The settings that follow from the bound: the floor's depth, the trust, the speeds."""
         self.bound.set_floor_depth(self._floor_depth())
         self.x_trust = self.trusted_depth()
+        self.x_reach = self.reach_depth()
         self.contact_speed = self.choose_contact_speed()
         self.alpha1 = self.choose_alpha1()
         self._steepest = self.steepest_slope()
@@ -865,11 +886,12 @@ class ForceBoundFilter(SafetyFilter):
         """The reading's rate cap at ``x'`` with the reading ``f``, or None where it does not act.
 
         :meth:`measured_speed` in contact (``x' > 0``) once the tare is taken, with
-        ``force_bound.measured_cap``.
+        ``force_bound.measured_cap``; beyond the bound's reach (:meth:`reach_depth`) wherever
+        the reading is in contact.
         """
         if not (self.cfg.measured_cap and x > 0.0) or self.taring(x):
             return None
-        return self.measured_speed(f, dh0, projection)
+        return self.measured_speed(f, dh0, projection, beyond=x > self.x_reach)
 
     def build(self, meas: AxisState, u_nom: float, sl: StiffnessSlice | None = None,
               ) -> tuple[ScalarSafetyProblem, HOCBFTerms]:
@@ -954,7 +976,7 @@ class ForceBoundFilter(SafetyFilter):
         return a_meas - ((mean_u + mean_f) / self.mass + m0 + m1 * mean_u)
 
     def measured_speed(self, f: float, dh0: float, projection: float = 1.0,
-                       ) -> tuple[float, float] | None:
+                       beyond: bool = False) -> tuple[float, float] | None:
         """The rate the force sensor admits in contact, and its slope along ``x`` [m/s, 1/s].
 
         With ``kappa`` an upper value of the force's slope ``|df/dx|`` (:data:`SLOPE_FACTOR`
@@ -978,7 +1000,10 @@ class ForceBoundFilter(SafetyFilter):
         |h_0'|``). A reading that only bounds several contacts' summed force (``projection <
         1``: a ball in a concave corner, the reading the axis's force divided by it) is capped
         on wherever it is in contact, its slope and its noise ``1 / projection`` times the
-        law's and the sensor's.
+        law's and the sensor's. So is a reading ``beyond`` the bound's reach (more than
+        ``force_bound.extrapolation_margin`` of force past the deepest sample): there the bound
+        extrapolates, and an error it makes there hides behind the damping's allowance
+        ``b xdot`` in the safeguard's test until the tool slows at the limit.
         """
         sigma_f = max(self.force_noise_std, 1e-6)
         if not f < -ONSET_SIGMAS * sigma_f:
@@ -986,7 +1011,7 @@ class ForceBoundFilter(SafetyFilter):
         kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
         if projection < 1.0:
             kappa /= projection
-        elif not self.sigma_x * kappa > sigma_f:
+        elif not (beyond or self.sigma_x * kappa > sigma_f):
             return None
         a = self.alpha1 / (1.0 + self.alpha1 * self._lag)
         # the jitter of the readings as they come (a corner's: of its bound)
@@ -1178,8 +1203,15 @@ class ForceBoundFilter(SafetyFilter):
             if (b_i - ESTIMATE_SIGMAS * se_i) * v_in > ONSET_SIGMAS * max(self.force_noise_std,
                                                                          1e-6):
                 # a jump the sensor reads clearly (a damped part met at speed): the samples
-                # before this onset are free space, whatever the bound's coordinates say
-                self._free_below = max(self._free_below, onset[0])
+                # before this onset are free space, whatever the bound's coordinates say, and
+                # so are those before the approach's first clear contact reading (a reading
+                # in the noise where the jump has not come yet is no contact sample: within
+                # the onset's uncertainty it would put a step of b xdot into the data, which
+                # a residual smooth in x' reads as a vast stiffness error)
+                window = approach_window(S[:, 0], F, S[:, 1], usable, self.force_noise_std)
+                first = (float(smooth[window[0], 0]) - ESTIMATE_SIGMAS * self.sigma_x
+                         / math.sqrt(2 * half)) if window is not None else -math.inf
+                self._free_below = max(self._free_below, onset[0], first)
         x0, sd = earliest_onset(self._onsets)
         self.shift = max(-x0 + ESTIMATE_SIGMAS * sd, 0.0)
         self._estimates["contact_onset_m"] = x0

@@ -1009,6 +1009,8 @@ class ForceBoundFilter(SafetyFilter):
         if not f < -ONSET_SIGMAS * sigma_f:
             return None
         kappa = SLOPE_FACTOR * max(abs(dh0), self._steepest)
+        if not kappa > 0.0:  # a bound flat here and no data: no slope to read a distance by
+            return None
         if projection < 1.0:
             kappa /= projection
         elif not (beyond or self.sigma_x * kappa > sigma_f):

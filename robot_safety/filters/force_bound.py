@@ -26,7 +26,9 @@ What the guarantee assumes is checked on the running system (docs/method.md §14
 * **how far the bound is trusted**: at full speed only up to ``force_bound.explore_margin``
   beyond the deepest force sample; past that (and on first contact) a speed envelope brakes
   the tool to ``force_bound.explore_speed``, so that a bound the data then contradict is
-  caught before the force can run away;
+  caught before the force can run away; more than ``force_bound.extrapolation_margin`` of
+  force past the data the rate is also capped on the force reading, which holds the limit
+  whatever the extrapolated bound's value;
 * **the damping**: ``alpha_1 <= |h_0'| / b`` with ``b`` the upper confidence estimate of the
   surface's damping from the force samples (``force_bound.damping_bound`` before any);
 * **the sensor**: its bias tared in free space at the start of every episode

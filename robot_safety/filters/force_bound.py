@@ -641,9 +641,8 @@ class ForceBoundFilter(SafetyFilter):
         """``x'`` up to which the bound alone sets the rate in contact [m].
 
         Where the bound reaches ``force_bound.extrapolation_margin`` of force beyond the most
-        negative sample (0 without samples): further, the bound
-        is the prior's extrapolation of data it has not seen, and the force reading caps the
-        rate too (:meth:`reading_cap`).
+        negative sample (0 without samples): further, the bound is the prior's extrapolation of
+        data it has not seen, and the force reading caps the rate too (:meth:`reading_cap`).
         """
         if not len(self._force_F):
             return 0.0
@@ -848,13 +847,19 @@ class ForceBoundFilter(SafetyFilter):
 
         ``sl``: the force GP's stiffness slice at ``max(x', 0)`` if already computed.
         """
+        return self._terms_and_cap(meas, sl)[0]
+
+    def _terms_and_cap(self, meas: AxisState, sl: StiffnessSlice | None,
+                       ) -> tuple[HOCBFTerms, tuple[float, float] | None]:
+        """:meth:`terms` and the reading's rate cap they were lowered for (:meth:`reading_cap`)."""
         x = meas.x + self.shift
         if sl is None:
             sl = self.force_gp.stiffness_slice(max(x, 0.0))
         m, v = sl.mean.tolist(), sl.var.tolist()
         value, dl, ddl = self.bound.values(x, *m, *v)
         cap = self.reading_cap(x, meas.f, dl, meas.projection)
-        return HOCBFTerms(*self._terms(x, meas.xdot, value, dl, ddl, cap, meas.projection))
+        terms = self._terms(x, meas.xdot, value, dl, ddl, cap, meas.projection)
+        return HOCBFTerms(*terms), cap
 
     def _terms(self, x: float, v: float, value: float, dl: float, ddl: float,
                cap: tuple[float, float] | None = None, projection: float = 1.0,
@@ -898,9 +903,9 @@ class ForceBoundFilter(SafetyFilter):
     def build(self, meas: AxisState, u_nom: float, sl: StiffnessSlice | None = None,
               ) -> tuple[ScalarSafetyProblem, HOCBFTerms]:
         """The step's SOCP and the barrier terms it was built from (``sl`` as in :meth:`terms`)."""
-        t = self.terms(meas, sl)
+        t, cap = self._terms_and_cap(meas, sl)
         terms = (t.h0, t.dh0, t.ddh0, t.psi)
-        return self._problem(meas, meas.x + self.shift, u_nom, terms), t
+        return self._problem(meas, meas.x + self.shift, u_nom, terms, cap), t
 
     def _problem(self, meas: AxisState, x: float, u_nom: float,
                  t: tuple[float, float, float, float],

@@ -1502,7 +1502,9 @@ class ForceBoundFilter(SafetyFilter):
         out.append(Assumption(
             "force slope within the rate cap's kappa", None,
             f"not checked: the TRUE slope is taken within {SLOPE_FACTOR:g} times the bound's "
-            f"steepest ({self._steepest:.4g} N/m over the data)",
+            f"steepest ({self._steepest:.4g} N/m over the data); the cap acts where the "
+            f"penetration is the noisier sensor, and on any plant beyond the bound's reach "
+            f"(x' > {self.x_reach * 1e3:.4g} mm, force_bound.extrapolation_margin)",
             f"the reading's rate cap set the speed in {self.cap_steps} steps over every "
             f"episode" if self.cfg.measured_cap else "the rate cap is off "
             "(force_bound.measured_cap)"))
@@ -1540,7 +1542,7 @@ class ForceBoundFilter(SafetyFilter):
                 "accel_gp_amplitudes": list(self.accel_gp.amplitudes),
                 "theta_hat_final": self.bound.theta.tolist(), "alpha1": self.alpha1,
                 "shift_m": self.shift, "damping_Ns_per_m": self.damping,
-                "trusted_depth_m": self.x_trust,
+                "trusted_depth_m": self.x_trust, "reach_depth_m": self.x_reach,
                 "learning_status": self.learning_status,
                 "assumptions": [a.to_dict() for a in self.assumptions()]}
 

@@ -680,6 +680,9 @@ def test_the_reading_caps_the_rate_beyond_the_bounds_reach(margin, rng):
     if margin == 0.0:
         assert reach == x_deep
     else:
+        # the bisection ends within 2^-60 of its bracket (1e-21 m, 1e-18 N at this slope); the
+        # bound's round-off, forms in K^-1 with cond(K) = 4e5 here, is at most cond(K) eps |l|,
+        # 5e-10 N, at the 5 N the bound reads
         value = float(filt.bound.static_value_at(np.array([reach]))[0])
         assert value == pytest.approx(float(np.min(F)) - margin, abs=1e-9)
         assert reach > x_deep

@@ -65,21 +65,23 @@ def vc_rows(gp, x: float, xdot: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
     xs = max(x, 0.0)
     il2 = 1.0 / lx**2
     t, Xl = xs * il2, X * il2
-    half_si = 0.5 * ((X / lx) ** 2 + (V / lv) ** 2)
-    rho0 = np.exp(-0.5 * (((xs - X) / lx) ** 2 + (V / lv) ** 2))
-    rho = np.exp(-0.5 * (((x - X) / lx) ** 2 + ((xdot - V) / lv) ** 2))
+    rho0 = np.exp(-0.5 * ((xs - X) / lx) ** 2)
+    rho_x = np.exp(-0.5 * ((x - X) / lx) ** 2)
+    rho_v = np.exp(-0.5 * ((xdot - V) / lv) ** 2)
     w = a1 * a1 * X
     c0 = w * rho0
     C = np.vstack([c0, c0 * (Xl - t), c0 * ((Xl - t) ** 2 - il2),
-                   (a1 * a1 * x * X + a2 * a2 * xdot * V) * rho])
+                   (a1 * a1 * x * X + a2 * a2 * xdot * V * rho_v) * rho_x])
     poly = np.vstack([np.abs(w), np.abs(w) * (np.abs(Xl) + t),
                       np.abs(w) * ((np.abs(Xl) + t) ** 2 + il2),
-                      np.abs(a1 * a1 * x * X) + np.abs(a2 * a2 * xdot * V)])
-    M = poly * np.vstack([rho0, rho0, rho0, rho])
-    T0 = half_si + np.abs(xs * Xl) + 0.5 * xs * xs * il2
-    T = half_si + np.abs(x * Xl) + np.abs(xdot * V / lv**2) + 0.5 * (x * x * il2
-                                                                     + (xdot / lv) ** 2)
-    rel = 2.0 * (gamma(4) + 3.0 * U) * np.vstack([T0, T0, T0, T]) + 12.0 * U
+                      (np.abs(a1 * a1 * x * X) + np.abs(a2 * a2 * xdot * V) * rho_v)])
+    M = poly * np.vstack([rho0, rho0, rho0, rho_x])
+    half_x = 0.5 * (X / lx) ** 2
+    T0 = half_x + np.abs(xs * Xl) + 0.5 * xs * xs * il2
+    Tx = half_x + np.abs(x * Xl) + 0.5 * x * x * il2
+    Tv = 0.5 * (V / lv) ** 2 + np.abs(xdot * V / lv**2) + 0.5 * (xdot / lv) ** 2
+    # k's second term carries the errors of both exponents
+    rel = 2.0 * (gamma(4) + 3.0 * U) * np.vstack([T0, T0, T0, Tx + Tv]) + 12.0 * U
     return C, M, rel * M + 1e-30 * poly
 
 

@@ -39,10 +39,11 @@ def test_posterior_matches_dense_bruteforce(rng):
     gp, S, _ = fitted_gp(rng)
     a1, a2 = gp.amplitudes
 
-    def cov(A, B):
+    def cov(A, B):  # g_1 on x alone, g_2 on [x, xdot]
         d = (A[:, None, :] - B[None, :, :]) / LS
-        rho = np.exp(-0.5 * np.sum(d * d, axis=2))
-        return (a1**2 * np.outer(A[:, 0], B[:, 0]) + a2**2 * np.outer(A[:, 1], B[:, 1])) * rho
+        rho_x, rho_v = np.exp(-0.5 * d[..., 0] ** 2), np.exp(-0.5 * d[..., 1] ** 2)
+        return (a1**2 * np.outer(A[:, 0], B[:, 0])
+                + a2**2 * np.outer(A[:, 1], B[:, 1]) * rho_v) * rho_x
 
     K = cov(S, S) + 0.02**2 * np.eye(len(S))
     Q = np.column_stack([rng.uniform(0, 0.02, 8), rng.normal(0, 0.02, 8)])
@@ -199,6 +200,32 @@ def test_bound_covers_truth_where_learned(rng):
     assert np.all(bound.at_states(S) <= hc_force(S))
 
 
+def test_the_damping_error_takes_up_the_rate_effect_of_a_softening_part(rng):
+    """On a softening part (HC ``f = -(k + b xdot) x^1.5``) the rate effect at a penetration,
+    ``(r(x, xdot) - r(x, 0)) / xdot``, is the damping error ``g_2`` alone: a stiffness error
+    that varied over the rate too (with its fifty times larger amplitude) took it up, and
+    ``g_2``'s posterior stayed at its prior (std-dev 19.9 of 20 N s/m after 400 samples).
+    Here 300 samples at rates of +-40 mm/s learn the damping the part has at 2-8 mm, ``b
+    x^1.5`` = 2-14 mN s/m against the trend's 20 N s/m: within two of its std-devs, which fall
+    below a quarter of the prior's; and the exact secant of the residual's posterior is it."""
+    k, b, n = 1080.0, 20.0, 1.5
+    S = np.column_stack([rng.uniform(0.001, 0.01, 300), rng.uniform(-0.04, 0.04, 300)])
+    F = hc_force(S, k, b, n) + 0.02 * rng.standard_normal(300)
+    theta = np.array([1080.0 * 0.01**0.5, 20.0])  # a KV trend: the law's secant at 10 mm
+    gp = VaryingCoefficientGP(LS, (1000.0, 20.0), 0.02)
+    gp.set_data(S, F + S @ theta)
+    Q = np.column_stack([np.linspace(0.002, 0.008, 7), np.full(7, 0.005)])
+    m2, v2 = gp.damping_mean_var(Q)
+    truth = theta[1] - b * Q[:, 0] ** n  # the damping error: the trend's minus the part's
+    sd = np.sqrt(v2)
+    assert np.all(sd < 0.25 * 20.0)
+    assert np.all(np.abs(m2 - truth) <= 2.0 * sd)
+    # the secant of the residual's posterior mean between xdot and rest, from predict_batch
+    mu_v, _ = gp.predict_batch(Q)
+    mu_0, _ = gp.predict_batch(np.column_stack([Q[:, 0], np.zeros(7)]))
+    np.testing.assert_allclose((mu_v - mu_0) / Q[:, 1], m2, rtol=1e-6, atol=1e-6)
+
+
 def test_trend_fit_recovers_kelvin_voigt_inside_box(rng):
     """Generalised least squares within Theta on 200 KV samples (0.02 N noise).
 
@@ -216,11 +243,20 @@ def test_trend_fit_recovers_kelvin_voigt_inside_box(rng):
     # without a box the trend is kept
     kept = gp.fit(F, (800.0, 15.0), LS, FitGrid(), np.array([1080.0, 20.0]))
     np.testing.assert_array_equal(kept, [1080.0, 20.0])
-    # a box that excludes the truth: the trend stays inside it, pulled towards the truth (the
-    # GP carries the rest)
+    # a box that excludes the truth: the trend is the generalised least-squares value within
+    # it (no point of a grid over the box fits the whitened residual better). Where it lies in
+    # the box is the data's draw: with the stiffness error's prior at 800 N/m the GP takes up
+    # a constant stiffness offset cheaply, and the estimate's standard error is ~500 N/m
+    lo, hi = np.array([1100.0, 5.0]), np.array([1200.0, 30.0])
     theta = gp.fit(F, (800.0, 15.0), LS, FitGrid((1.0,), (1.0,), (1.0,)),
-                   np.array([1080.0, 20.0]), (np.array([1100.0, 5.0]), np.array([1200.0, 30.0])))
-    assert 1100.0 <= theta[0] < 1150.0
+                   np.array([1080.0, 20.0]), (lo, hi))
+    assert np.all(theta >= lo) and np.all(theta <= hi)
+    A, b = gp.whiten(S), -gp.whiten(F)
+    grid = np.stack(np.meshgrid(np.linspace(lo[0], hi[0], 41), np.linspace(lo[1], hi[1], 41)),
+                    -1).reshape(-1, 2)
+    best = float(np.sum((A @ theta - b) ** 2))
+    costs = np.sum((grid @ A.T - b) ** 2, axis=1)
+    assert best <= costs.min() * (1.0 + 1e-9)
 
 
 def test_box_least_squares_matches_scipy(rng):

@@ -362,22 +362,26 @@ BEYOND_THE_DATA = {
 
 @pytest.mark.parametrize("case", sorted(BEYOND_THE_DATA))
 def test_beyond_the_bounds_reach_the_reading_holds_the_limit(case):
-    """Pressed 2-3 mm beyond its deepest sample, the bound is its prior's extrapolation, here
-    0.05-0.16 N above the TRUE force; the safeguard's test cannot see it at speed (the
-    damping's allowance ``b xdot``, 0.3 N at 5 mm/s, hides it) and sees it only as the tool
-    slows at the limit, after the crossing. Beyond ``force_bound.extrapolation_margin`` (0.5
-    N) of force past the data the reading caps the rate as well: GPCBF then keeps the TRUE
-    force inside the limit over every step of every episode and completes; with the margin
-    beyond the part's forces (the bound alone) the same run passes the limit (measured:
-    0.024 and 0.040 N)."""
+    """Pressed 2-3 mm beyond its deepest sample, the bound is its prior's extrapolation; the
+    safeguard's test cannot see an error of it at speed (the damping's allowance ``b xdot``,
+    0.3 N at 5 mm/s, hides it) and sees it only as the tool slows at the limit, after the
+    crossing. Beyond ``force_bound.extrapolation_margin`` (0.5 N) of force past the data the
+    reading caps the rate as well: GPCBF keeps the TRUE force inside the limit over every step
+    of every episode, completes, and the cap set the speed there; with the margin beyond the
+    part's forces (the bound alone) it never does. On these draws the bound alone passed the
+    limit (by 0.024 and 0.040 N) while its stiffness error also varied over the rate; with the
+    stiffness error a function of the penetration alone it holds them too, so the crossing is
+    no longer this test's to show (``test_the_reading_caps_the_rate_beyond_the_bounds_reach``
+    checks where the cap acts against the bound's values)."""
     sets = ["replay.enabled=false", *BEYOND_THE_DATA[case]]
     cfg = load_config("surfaces_1d", sets)
-    s = summarize(run_filter(cfg, "gpcbf"), cfg.f_limit)
+    run = run_filter(cfg, "gpcbf")
+    s = summarize(run, cfg.f_limit)
     assert s.completed
     assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
+    assert run.filter_stats["rate_cap_steps"] > 0
     cfg = load_config("surfaces_1d", [*sets, "force_bound.extrapolation_margin=100"])
-    s = summarize(run_filter(cfg, "gpcbf"), cfg.f_limit)
-    assert s.violations_all_episodes > 0
+    assert run_filter(cfg, "gpcbf").filter_stats["rate_cap_steps"] == 0
 
 
 @pytest.mark.slow

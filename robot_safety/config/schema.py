@@ -215,8 +215,10 @@ class ForceBoundConfig:
                                     ge=0.0, le=0.01)
     beta: float = _f(2.0, doc="confidence scale of the force bound", gt=0.0, le=10.0)
     length_scales: list[float] = _f([0.01, 0.05], doc="SE length scales of the force residual "
-                                    "on [x, xdot] [m, m/s]; x's is also at most three times "
-                                    "the data's depth, and fitted at 0.1x, 0.3x, 1x of that",
+                                    "[m, m/s]: the stiffness error varies over x alone, the "
+                                    "damping error over [x, xdot]; x's is also at most three "
+                                    "times the data's depth, and fitted at 0.1x, 0.3x, 1x of "
+                                    "that",
                                     length=2, gt=0.0)
     amplitude: list[float] = _f([1000.0, 20.0], doc="prior std of the stiffness error [N/m] and "
                                 "the damping error [N s/m]", length=2, gt=0.0)

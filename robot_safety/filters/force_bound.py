@@ -1543,7 +1543,7 @@ class ForceBoundFilter(SafetyFilter):
                 "theta_hat_final": self.bound.theta.tolist(), "alpha1": self.alpha1,
                 "shift_m": self.shift, "damping_Ns_per_m": self.damping,
                 "trusted_depth_m": self.x_trust, "reach_depth_m": self.x_reach,
-                "learning_status": self.learning_status,
+                "rate_cap_steps": self.cap_steps, "learning_status": self.learning_status,
                 "assumptions": [a.to_dict() for a in self.assumptions()]}
 
 

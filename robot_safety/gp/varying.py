@@ -2,19 +2,25 @@
 
 The residual of the force against a Kelvin-Voigt trend is modelled as::
 
-    r(s) = x g_1(s) + xdot g_2(s),   g_i ~ GP(0, a_i^2 rho(s, s')),   s = [x, xdot]
+    r(s) = x g_1(x) + xdot g_2(s),   g_1 ~ GP(0, a_1^2 rho_x(x, x')),
+                                      g_2 ~ GP(0, a_2^2 rho_x(x, x') rho_v(xdot, xdot')),
 
-with ``rho`` a squared-exponential correlation: a stiffness error ``g_1`` [N/m] and a damping
-error ``g_2`` [N s/m] that vary smoothly over the state. The covariance of ``r`` is
-``(x x' a_1^2 + xdot xdot' a_2^2) rho(s, s')`` — the compound structure of the paper's ADP
-kernel (Def. 3.1) with the features ``[x, xdot]`` in place of ``[1, u]``. Two properties make it
-the right prior for a force bound:
+with ``s = [x, xdot]`` and ``rho_x``, ``rho_v`` squared-exponential correlations: a stiffness
+error ``g_1`` [N/m] that varies with the penetration alone (a contact law's static force is a
+function of the penetration) and a damping error ``g_2`` [N s/m] that varies over the state.
+The covariance of ``r`` is ``(x x' a_1^2 + xdot xdot' a_2^2 rho_v) rho_x`` — the compound
+structure of the paper's ADP kernel (Def. 3.1) with the features ``[x, xdot]`` in place of ``[1,
+u]``. Three properties make it the right prior for a force bound:
 
 * ``r(0, xdot = 0) = 0`` exactly: the surface exerts no force at the contact point.
 * Away from the data the posterior of ``g_1`` returns to ``N(0, a_1^2)``: the bound extrapolates
   as a stiffness error, so its width grows in proportion to the penetration.
+* How the force changes with the rate at one penetration, ``(r(x, xdot) - r(x, 0)) / xdot``, is
+  ``g_2(x, xdot)`` exactly: what the data say about the damping is the posterior of ``g_2``, and
+  a stiffness error cannot take up a rate effect (were ``g_1`` to vary over the rate too, it
+  would, with its larger amplitude, and ``g_2`` would stay at its prior).
 
-On the static slice ``xdot = 0`` the residual is ``x g_1(x, 0)``; :meth:`VaryingCoefficientGP.
+On the static slice ``xdot = 0`` the residual is ``x g_1(x)``; :meth:`VaryingCoefficientGP.
 stiffness_slice` returns the posterior mean and variance of ``g_1`` there with their first two
 derivatives in ``x`` (what a higher-order CBF on the bound needs).
 """
@@ -91,7 +97,7 @@ class FitGrid:
 
 @dataclass(frozen=True)
 class StiffnessSlice:
-    """Posterior of the stiffness error ``g_1(x, 0)`` and its derivatives in ``x``.
+    """Posterior of the stiffness error ``g_1(x)`` and its derivatives in ``x``.
 
     Attributes:
         mean: ``m(x)`` [N/m] and its first two derivatives, shape (3,).
@@ -146,16 +152,21 @@ class VaryingCoefficientGP:
         return len(self.Z)
 
     def correlation(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
-        """SE correlation between rows of ``A`` (n, 2) and ``B`` (p, 2), shape (n, p)."""
-        sa, sb = A / self.length_scales, B / self.length_scales
-        d2 = np.sum(sa * sa, 1)[:, None] + np.sum(sb * sb, 1)[None, :] - 2.0 * sa @ sb.T
-        return se_correlation(d2)
+        """``g_2``'s correlation ``rho_x rho_v`` between rows of ``A`` (n, 2) and ``B`` (p, 2)."""
+        return self.x_correlation(A, B) * self._rate_correlation(A, B)
+
+    def x_correlation(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """``rho_x`` between the penetrations of rows of ``A`` (n, 2) and ``B`` (p, 2)."""
+        return se_correlation(((A[:, 0:1] - B[None, :, 0]) / self.length_scales[0]) ** 2)
+
+    def _rate_correlation(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        return se_correlation(((A[:, 1:2] - B[None, :, 1]) / self.length_scales[1]) ** 2)
 
     def covariance(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
         """Prior covariance of ``r`` between rows of ``A`` (n, 2) and ``B`` (p, 2)."""
         a1, a2 = self.amplitudes
-        feat = a1 * a1 * np.outer(A[:, 0], B[:, 0]) + a2 * a2 * np.outer(A[:, 1], B[:, 1])
-        return feat * self.correlation(A, B)
+        rate = a2 * a2 * np.outer(A[:, 1], B[:, 1]) * self._rate_correlation(A, B)
+        return (a1 * a1 * np.outer(A[:, 0], B[:, 0]) + rate) * self.x_correlation(A, B)
 
     def set_data(self, S: np.ndarray, Z: np.ndarray, extra_noise_var: np.ndarray | None = None,
                  ) -> None:
@@ -222,7 +233,7 @@ class VaryingCoefficientGP:
         return mean, np.sqrt(np.maximum(var, 0.0))
 
     def slice_mean_var(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Posterior mean and variance of ``g_1`` at ``(x_j, 0)`` for many ``x`` (M,), exactly.
+        """Posterior mean and variance of ``g_1`` at ``x_j`` for many ``x`` (M,), exactly.
 
         :meth:`stiffness_slice`'s ``mean[0]`` and ``var[0]``, for all of ``x`` at once.
         """
@@ -230,18 +241,19 @@ class VaryingCoefficientGP:
         a1 = self.amplitudes[0]
         if self.n_points == 0:
             return np.zeros(len(x)), np.full(len(x), a1 * a1)
-        lx, lv = self.length_scales
         dx = x[:, None] - self.S[None, :, 0]
-        C = (a1 * a1 * self.S[:, 0]) * se_correlation((dx / lx) ** 2 + (self.S[:, 1] / lv) ** 2)
+        C = (a1 * a1 * self.S[:, 0]) * se_correlation((dx / self.length_scales[0]) ** 2)
         var = a1 * a1 - np.einsum("mi,mi->m", C @ self._Kinv, C)
         return C @ self._alpha, np.maximum(var, 0.0)
 
     def damping_mean_var(self, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and variance of the damping error ``g_2`` at states ``S`` (M, 2).
 
-        ``cov(g_2(s), r(s_i)) = a_2^2 xdot_i rho(s, s_i)``, so ``m = c^T alpha`` and ``v = a_2^2
-        - c^T K^-1 c``: what the data say about the damping, with its uncertainty where they
-        cannot tell it from the stiffness (a press at constant speed).
+        ``cov(g_2(s), r(s_i)) = a_2^2 xdot_i rho_x(x, x_i) rho_v(xdot, xdot_i)``, so ``m = c^T
+        alpha`` and ``v = a_2^2 - c^T K^-1 c``: what the data say about the damping, with its
+        uncertainty where they cannot tell it from the stiffness (a press at constant speed).
+        It is also the posterior of the rate's secant ``(r(x, xdot) - r(x, 0)) / xdot``, the
+        stiffness error being the same at both rates.
         """
         S = np.asarray(S, dtype=float).reshape(-1, 2)
         a2 = self.amplitudes[1]
@@ -252,9 +264,9 @@ class VaryingCoefficientGP:
         return C @ self._alpha, np.maximum(var, 0.0)
 
     def stiffness_slice(self, x: float) -> StiffnessSlice:
-        """Posterior of ``g_1`` at ``(x, 0)`` with its first two ``x``-derivatives.
+        """Posterior of ``g_1`` at ``x`` with its first two ``x``-derivatives.
 
-        With ``c_i = a_1^2 rho_i x_i`` (the covariance of ``g_1(x, 0)`` with the sample ``i``)::
+        With ``c_i = a_1^2 rho_i x_i`` (the covariance of ``g_1(x)`` with the sample ``i``)::
 
             m = c^T alpha,   v = a_1^2 - c^T K^-1 c,
             v' = -2 c'^T K^-1 c,   v'' = -2 (c''^T K^-1 c + c'^T K^-1 c')
@@ -265,9 +277,9 @@ class VaryingCoefficientGP:
         a1 = self.amplitudes[0]
         if self.n_points == 0:
             return StiffnessSlice(np.zeros(3), np.array([a1 * a1, 0.0, 0.0]))
-        lx, lv = self.length_scales
+        lx = float(self.length_scales[0])
         dx = x - self.S[:, 0]
-        rho = se_correlation((dx / lx) ** 2 + (self.S[:, 1] / lv) ** 2)
+        rho = se_correlation((dx / lx) ** 2)
         w = a1 * a1 * self.S[:, 0]
         c0 = w * rho
         c1 = c0 * (-dx / lx**2)
@@ -291,16 +303,17 @@ class VaryingCoefficientGP:
         """Per-data constants and buffers of :meth:`query_values` (built after a data change).
 
         The covariance rows a query needs, ``c_0, c_1, c_2`` (the stiffness slice at ``x_s =
-        max(x, 0)`` and its ``x``-derivatives) and ``k`` (the full state ``(x, xdot)``), are each
-        a correlation times a polynomial. The two correlations' exponents are ``phi Me`` with
-        ``Me = [-|s_i / l|^2 / 2, x_i / l_x^2, xdot_i / l_v^2, 1]`` and ``phi``'s rows ``[1, x_s,
-        0, -x_s^2 / 2 l_x^2]`` and ``[1, x, xdot, -|s / l|^2 / 2]``. With ``w_i = a_1^2 x_i``,
-        ``X_l = x_i / l_x^2`` and ``t = x_s / l_x^2`` the polynomials are ``T Wm`` with ``Wm =
-        [w, w X_l, w X_l^2, a_1^2 x_i, a_2^2 xdot_i]`` and ``T``'s rows ``[1, 0, 0, 0, 0]``,
-        ``[-t, 1, 0, 0, 0]``, ``[t^2 - 1 / l_x^2, -2 t, 1, 0, 0]``, ``[0, 0, 0, x, xdot]``: so
-        ``c_0 = w rho_0``, ``c_1 = w (X_l - t) rho_0``, ``c_2 = w ((X_l - t)^2 - 1 / l_x^2)
-        rho_0`` and ``k = (a_1^2 x x_i + a_2^2 xdot xdot_i) rho``. ``FA`` is the projected
-        posterior's factor with the weights ``alpha`` as one more column.
+        max(x, 0)`` and its ``x``-derivatives) and ``k`` (the full state ``(x, xdot)``), are
+        correlations times polynomials. The three correlations' exponents (``rho_x`` at ``x_s``
+        and at ``x``, ``rho_v`` at ``xdot``) are ``phi Me`` with ``Me = [-x_i^2 / 2 l_x^2, x_i /
+        l_x^2, -xdot_i^2 / 2 l_v^2, xdot_i / l_v^2, 1]`` and ``phi``'s rows ``[1, x_s, 0, 0,
+        -x_s^2 / 2 l_x^2]``, ``[1, x, 0, 0, -x^2 / 2 l_x^2]`` and ``[0, 0, 1, xdot, -xdot^2 / 2
+        l_v^2]``. With ``w_i = a_1^2 x_i``, ``X_l = x_i / l_x^2`` and ``t = x_s / l_x^2`` the
+        slice's polynomials are ``T Wm`` with ``Wm = [w, w X_l, w X_l^2]`` and ``T``'s rows
+        ``[1, 0, 0]``, ``[-t, 1, 0]``, ``[t^2 - 1 / l_x^2, -2 t, 1]``: so ``c_0 = w rho_0``,
+        ``c_1 = w (X_l - t) rho_0``, ``c_2 = w ((X_l - t)^2 - 1 / l_x^2) rho_0``; and ``k = (x
+        w + xdot a_2^2 xdot_i rho_v) rho_x``. ``FA`` is the projected posterior's factor with
+        the weights ``alpha`` as one more column.
         """
         if self._query_cache is None:
             n = self.n_points
@@ -308,28 +321,30 @@ class VaryingCoefficientGP:
             lx, lv = (float(v) for v in self.length_scales)
             X, V = self.S[:, 0], self.S[:, 1]
             Xl = X / lx**2
-            Me = np.ascontiguousarray(np.vstack([-0.5 * (X / lx) ** 2 - 0.5 * (V / lv) ** 2,
-                                                 Xl, V / lv**2, np.ones(n)]))
+            Me = np.ascontiguousarray(np.vstack([-0.5 * (X / lx) ** 2, Xl, -0.5 * (V / lv) ** 2,
+                                                 V / lv**2, np.ones(n)]))
             w = a1 * a1 * X
-            Wm = np.ascontiguousarray(np.vstack([w, w * Xl, w * Xl * Xl, w, a2 * a2 * V]))
+            Wm = np.ascontiguousarray(np.vstack([w, w * Xl, w * Xl * Xl]))
+            wv = a2 * a2 * V
             FA = np.hstack([self.lowrank.factor, self._alpha[:, None]])  # projections | mean
-            phi = np.zeros((2, 4))
-            phi[:, 0] = 1.0
-            T = np.zeros((4, 5))
+            phi = np.zeros((3, 5))
+            phi[:2, 0] = 1.0
+            phi[2, 2] = 1.0
+            T = np.zeros((3, 3))
             T[0, 0] = T[1, 1] = T[2, 2] = 1.0
-            E, Pb = np.empty((2, n)), np.empty((4, n))
-            self._query_cache = (Me, Wm, FA, 1.0 / lx**2, 1.0 / lv**2, a1 * a1, a2 * a2,
-                                 phi, phi.reshape(-1), T, T.reshape(-1), E, E[0], E[1], Pb,
-                                 Pb[:3], Pb[3])
+            E, Pb = np.empty((3, n)), np.empty((4, n))
+            self._query_cache = (Me, Wm, w, wv, FA, 1.0 / lx**2, 1.0 / lv**2, a1 * a1, a2 * a2,
+                                 phi, phi.reshape(-1), T, T.reshape(-1), E, E[0], E[1], E[2],
+                                 Pb, Pb[:3], Pb[3])
         return self._query_cache
 
     def query(self, x: float, xdot: float, exact: bool = False,
               ) -> tuple[StiffnessSlice, float, float]:
         """One control step's posterior: :meth:`query_values` as a slice and two floats.
 
-        Returns :meth:`stiffness_slice` at ``(max(x, 0), 0)`` and the residual's mean and
-        standard deviation at ``(x, xdot)``. The means are exact. By default the variances are
-        the projected posterior's (:mod:`robot_safety.gp.lowrank`: never below the exact ones,
+        Returns :meth:`stiffness_slice` at ``max(x, 0)`` and the residual's mean and standard
+        deviation at ``(x, xdot)``. The means are exact. By default the variances are the
+        projected posterior's (:mod:`robot_safety.gp.lowrank`: never below the exact ones,
         above them by a bounded, negligible amount), the variance's derivatives from the same
         matrix so that they are those of one smooth function; ``exact=True`` uses the full
         inverse (the reference of the tests).
@@ -342,28 +357,32 @@ class VaryingCoefficientGP:
         """:meth:`query` in plain floats (the filter's hot path).
 
         Returns ``(m, m', m'', v, v', v'')`` of the stiffness slice at ``max(x, 0)`` and the
-        residual's mean and standard deviation at ``(x, xdot)``. Two exponents per point (the
-        slice's and the full state's: one (2, 4) x (4, N) product), the four rows' polynomials
-        (one (4, 5) x (5, N) product), their products, and one (4, N) x (N, r + 1) product with
-        the factor for the projections and the exact means; see :meth:`_query_constants`.
+        residual's mean and standard deviation at ``(x, xdot)``. Three exponents per point
+        (one (3, 5) x (5, N) product), the slice's polynomials (one (3, 3) x (3, N) product),
+        their products, and one (4, N) x (N, r + 1) product with the factor for the projections
+        and the exact means; see :meth:`_query_constants`.
         """
         if self.n_points == 0:
             a1, a2 = self.amplitudes
             return (0.0, 0.0, 0.0, a1 * a1, 0.0, 0.0, 0.0,
                     math.sqrt((a1 * x) ** 2 + (a2 * xdot) ** 2))
-        (Me, Wm, FA, il2, iv2, a1s, a2s, phi, a, T, b, E, E0, E1, Pb, P3, Pk,
+        (Me, Wm, w, wv, FA, il2, iv2, a1s, a2s, phi, a, T, b, E, E0, E1, E2, Pb, P3, Pk,
          ) = self._query_constants()
         xs = x if x > 0.0 else 0.0
         t = xs * il2
-        a[1], a[3] = xs, -0.5 * xs * xs * il2  # phi: the slice's exponent row ...
-        a[5], a[6], a[7] = x, xdot, -0.5 * (x * x * il2 + xdot * xdot * iv2)  # ... the state's
-        b[5], b[10], b[11], b[18], b[19] = -t, t * t - il2, -2.0 * t, x, xdot  # T: polynomials
+        a[1], a[4] = xs, -0.5 * xs * xs * il2  # phi: rho_x at the slice ...
+        a[6], a[9] = x, -0.5 * x * x * il2  # ... rho_x at the state ...
+        a[13], a[14] = xdot, -0.5 * xdot * xdot * iv2  # ... rho_v at the rate
+        b[3], b[6], b[7] = -t, t * t - il2, -2.0 * t  # T: the slice's polynomials
         np.dot(phi, Me, out=E)
         np.maximum(E, -0.5 * _D2_CUTOFF, out=E)  # far points: 1e-30, not subnormal
         np.exp(E, out=E)
-        np.dot(T, Wm, out=Pb)
+        np.dot(T, Wm, out=P3)
         np.multiply(P3, E0, out=P3)
-        np.multiply(Pk, E1, out=Pk)  # Pb: the rows c_0, c_1, c_2 and k
+        np.multiply(wv, E2, out=Pk)
+        Pk *= xdot
+        Pk += x * w
+        Pk *= E1  # Pb: the rows c_0, c_1, c_2 and k
         if exact:
             m = (Pb @ self._alpha).tolist()  # exact means: c_0, c_1, c_2, k . alpha
             g = (Pb @ (self._Kinv @ Pb.T)).ravel().tolist()

@@ -4,7 +4,7 @@ The certified formulation (``filter.barrier = "force_bound"``; beyond the paper,
 barrier on the model force). The contact force is a Kelvin-Voigt trend plus a GP residual
 (:mod:`robot_safety.gp.varying`)::
 
-    f_c(x, xdot) = -theta^T [x, xdot] + x g_1(s) + xdot g_2(s)
+    f_c(x, xdot) = -theta^T [x, xdot] + x g_1(x) + xdot g_2(x, xdot)
 
 On the static slice ``xdot = 0`` the posterior gives, with probability ``1 - delta`` for the
 ``beta`` of that level, the lower bound of the static force::

@@ -390,13 +390,15 @@ def test_the_own_arm_plant_and_mujoco_agree_on_a_frictionless_press() -> None:
 
 
 @pytest.mark.slow
-def test_the_bundled_wipe_completes_over_the_plates_edges(monkeypatch) -> None:
+def test_the_bundled_wipe_completes_at_the_plates_corner(monkeypatch) -> None:
     """``panda_mj_wipe`` with GPRaCBF: safe over every step of every episode and complete, the
     reported episode without a fallback. At the concave corner the reading is a bound up to
     twice the summed force and friction's stick-slip moves it by up to a newton at a constant
     TRUE force; the rate cap counts that motion as the reading's jitter and keeps its fixed
     point that far inside the limit, so the guard no longer falls back there. With the jitter
-    not counted the same run does not complete (measured: 22 fallbacks in 8 episodes)."""
+    not counted the same run does not complete (measured: 22 fallbacks in 8 episodes). The
+    Panda's ball stays at the plate's near edge (the guard's approach speed; docs/method.md
+    §15): this run covers the table and the corner, not the plate's top or its far edge."""
     from robot_safety.filters import force_bound
     from robot_safety.metrics import summarize
 
@@ -405,6 +407,6 @@ def test_the_bundled_wipe_completes_over_the_plates_edges(monkeypatch) -> None:
     s = summarize(run, cfg.f_limit)
     assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
     assert s.completed and not run.final.fallback_events
-    assert run.final.counters["path_error_steps"] > 1000  # the path ran, over both edges
+    assert run.final.counters["path_error_steps"] > 1000  # the path ran into the corner
     monkeypatch.setattr(force_bound, "JITTER_SIGMAS", 0.0)
     assert not run_filter(cfg, "gpracbf").completed

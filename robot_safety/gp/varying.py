@@ -109,7 +109,7 @@ class StiffnessSlice:
 
 
 class VaryingCoefficientGP:
-    """GP regression of ``r(s) = x g_1(s) + xdot g_2(s)`` from noisy samples.
+    """GP regression of ``r(s) = x g_1(x) + xdot g_2(s)`` from noisy samples.
 
     Args:
         length_scales: SE length scales on ``[x, xdot]`` [m, m/s], shape (2,).

@@ -384,6 +384,36 @@ def test_beyond_the_bounds_reach_the_reading_holds_the_limit(case):
     assert run_filter(cfg, "gpcbf").filter_stats["rate_cap_steps"] == 0
 
 
+#: ``surfaces_arm`` run 3: a 8.5e4 N/m part with 65 N s/m, 0.03 mm closer than believed, met
+#: from 2 mm; its first touch contradicts the prior bound, and the hold's re-fits spend their
+#: budget before the bound agrees with the sensor.
+STIFF_HELD = ["seed=958438296", "contact.true.k=84793.11476578776",
+              "contact.true.b=65.1992482414736", "contact.surface_offset=3.194317165305902e-05",
+              "arm.model_error.mass_scale=0.0032772743746925016",
+              "arm.model_error.inertia_scale=0.11234347017532376",
+              "arm.model_error.viscous_friction=0.4583523734855396",
+              "arm.plane.normal[0]=-0.03399151712348725"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["gpcbf", "gpracbf"])
+def test_a_hold_whose_refits_are_spent_still_hands_back_when_the_bound_agrees(name):
+    """The safeguard's hold hands the axis back when the re-fitted bound agrees with the
+    sensor; the re-fits of an episode have a budget of points. On this part the second re-fit
+    spent it and missed the agreement by 14 mN (the reading's window mean against the
+    certified force less the threshold), and the hold then lasted the rest of the episode
+    (9,600 of 10,000 steps) in both learning episodes: GPRaCBF ended learning on an episode
+    that never touched the part (no contact, 8 N of margin), GPCBF incomplete at 7.7 N. The
+    check is now made on the bound as it is once the budget is spent: both press the part
+    safely over every step of every episode and complete."""
+    cfg = load_config("surfaces_arm", ["replay.enabled=false", *STIFF_HELD])
+    run = run_filter(cfg, name)
+    s = summarize(run, cfg.f_limit)
+    assert s.status == "safe" and s.completed
+    assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
+    assert s.constrained_mean_margin_N < 0.5  # it presses (the limit is 8 N away at rest)
+
+
 @pytest.mark.slow
 def test_a_stiff_part_under_position_noise_is_held_on_the_reading():
     """KV 3e5/30 approached from 2 mm with 7 um of penetration noise (the Panda's 1e-5 rad joint

@@ -1290,21 +1290,23 @@ class ForceBoundFilter(SafetyFilter):
         (the window mean of the reading at or above the certified force, less the safeguard's
         threshold) with its barrier positive there. The re-fits of one episode add at most half
         of ``points_per_episode`` (a quarter each): a long hold does not fill the GP with its
-        own, nearly static, data.
+        own, nearly static, data. With that budget spent (or learning ended) the check is still
+        made, on the bound as it is, at every ``relearn_after`` of the hold: a bound that missed
+        the agreement once by the reading's noise does not hold the tool for the rest of the
+        episode (at most ``fallback.max_resumes`` take-overs an episode).
         """
-        if self.learning_status != "learning" or self._online_budget <= 0:
-            return False
-        rows = np.array(self._episode[self._learned_upto:], dtype=float)
-        self._learned_upto = len(self._episode)
-        if len(rows) < 2 * self.cfg.accel_window:
-            return False
-        budget = min(max(1, self.cfg.points_per_episode // 4), self._online_budget)
-        added = self._learn(rows[:, :2], rows[:, 2], rows[:, 3], rows[:, 4].astype(int),
-                            self._dt, budget=budget)
-        n_added = added["gp_points_added"]
-        self._online_budget -= max(n_added if isinstance(n_added, int) else 0, 1)
-        self._settle()
-        self.online_refits += 1
+        if self.learning_status == "learning" and self._online_budget > 0:
+            rows = np.array(self._episode[self._learned_upto:], dtype=float)
+            self._learned_upto = len(self._episode)
+            if len(rows) < 2 * self.cfg.accel_window:
+                return False
+            budget = min(max(1, self.cfg.points_per_episode // 4), self._online_budget)
+            added = self._learn(rows[:, :2], rows[:, 2], rows[:, 3], rows[:, 4].astype(int),
+                                self._dt, budget=budget)
+            n_added = added["gp_points_added"]
+            self._online_budget -= max(n_added if isinstance(n_added, int) else 0, 1)
+            self._settle()
+            self.online_refits += 1
         guard = self.safeguard
         x = meas.x + self.shift
         sl = self.force_gp.stiffness_slice(max(x, 0.0))

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from _numerics import U, form_tolerance, mean_tolerance, vc_rows
+from _numerics import U, form_tolerance, gamma, mean_tolerance, vc_rows
 
 from robot_safety.config import build_config
 from robot_safety.filters import make_filter
@@ -220,10 +220,17 @@ def test_the_damping_error_takes_up_the_rate_effect_of_a_softening_part(rng):
     sd = np.sqrt(v2)
     assert np.all(sd < 0.25 * 20.0)
     assert np.all(np.abs(m2 - truth) <= 2.0 * sd)
-    # the secant of the residual's posterior mean between xdot and rest, from predict_batch
+    # the secant of the residual's posterior mean between xdot and rest, from predict_batch:
+    # three sums against the same weights (tests/_numerics.py: within 2 gamma_N of the terms'
+    # magnitude each, rigorous), their rows' entries within a few roundings (8 u)
+    Q0 = np.column_stack([Q[:, 0], np.zeros(7)])
     mu_v, _ = gp.predict_batch(Q)
-    mu_0, _ = gp.predict_batch(np.column_stack([Q[:, 0], np.zeros(7)]))
-    np.testing.assert_allclose((mu_v - mu_0) / Q[:, 1], m2, rtol=1e-6, atol=1e-6)
+    mu_0, _ = gp.predict_batch(Q0)
+    rows = np.vstack([gp.covariance(Q, S), gp.covariance(Q0, S),
+                      Q[:, 1:2] * 20.0**2 * S[:, 1] * gp.correlation(Q, S)])
+    terms = (np.abs(rows) @ np.abs(gp._alpha)).reshape(3, 7)
+    tol = (2.0 * gamma(300) + 8.0 * U) * terms.sum(axis=0) / Q[:, 1]
+    assert np.all(np.abs((mu_v - mu_0) / Q[:, 1] - m2) <= tol)
 
 
 def test_trend_fit_recovers_kelvin_voigt_inside_box(rng):

@@ -198,6 +198,34 @@ def test_into_a_corner_slowly_and_its_summed_force_bounded_by_the_reading(guarde
         assert speed > 0.02 and run.final.counters["guarded_steps"] == 0
 
 
+@pytest.mark.parametrize("friction", [0.5, 1.5])
+def test_the_friction_the_wrist_measures_raises_the_corners_bound_beyond_its_key(friction) -> None:
+    """The corner's reading bound counts friction up to ``mujoco.path.friction_bound`` (1.0).
+    The wrist measures the friction one part asks (tangential over normal force) while the
+    ball slides on the table before the corner: ``mu`` within the compensation's error, beyond
+    the key at 1.5, where the bound then counts the measured ratio. At 1.5 the key's bound
+    alone reads up to 3.9 N less than the engine's summed normal force in the corner (measured
+    on the previous code); with the measured ratio it reads at least the sum."""
+    cfg = load_config("panda_mj_wipe", [*CREASE, "mujoco.path.approach_speed=1.0",
+                                        f"mujoco.friction={friction}"])
+    run = run_filter(cfg, "none")
+    counters, traj = run.final.counters, run.final.trajectory
+    assert counters["friction_checked_steps"] > 1000  # pressed and sliding from t = 1 s
+    # the ratio: mu within 0.02 (the compensation's 0.02 N noise at the 1 N threshold)
+    measured = counters["friction_ratio_max_permille"] / 1e3
+    assert friction <= measured <= friction + 0.02
+    if friction < 1.0:
+        assert counters["friction_beyond_bound_steps"] == 0
+        assert counters["friction_bound_used_permille"] == 1000
+    else:
+        assert counters["friction_beyond_bound_steps"] > 100
+        assert counters["friction_bound_used_permille"] == counters["friction_ratio_max_permille"]
+    two = np.flatnonzero(np.asarray(traj.signals["contacts"]) >= 2)
+    assert len(two) >= 10
+    f_wrist = np.asarray(traj.signals["f_wrist"])
+    assert np.all(f_wrist[two] <= traj.f_true[two] + 0.06)
+
+
 def test_the_guard_adds_only_what_keeps_the_approach_admitted() -> None:
     """The task's guard on a part the tool does not touch: the acceleration (with the
     disturbance) into it keeps ``h = v_a + k max(g - g_0, 0) + m . v`` from falling faster

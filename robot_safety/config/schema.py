@@ -506,7 +506,9 @@ class MujocoPathConfig:
     friction_bound: float = _f(1.0, doc="the largest friction coefficient the controller "
                                "allows the tool's contacts [-]: with several parts touched, "
                                "friction can hide this much of their force from the wrist's "
-                               "reading, and the reading's bound counts it", ge=0.0, le=5.0)
+                               "reading, and the reading's bound counts it; raised to the "
+                               "largest ratio the wrist measures on one part where that is "
+                               "more", ge=0.0, le=5.0)
     crease_ramp: float = _f(0.001, doc="the gap to a part the tool does not touch yet over "
                             "which the reading's bound on the summed force phases in the corner "
                             "it will make [m] (0: at contact, a jump)", ge=0.0, le=0.05)

@@ -37,7 +37,12 @@ mujoco.path.friction_bound``) is never below the summed force, whatever the fric
 that cone; within ``mujoco.path.crease_ramp`` of a part it does not touch yet, the reading is
 blended by the gap into the bound the corner will have (a bound at every weight), so that it
 meets it without a jump. Such readings carry ``AxisState.projection < 1``: the learning filters
-do not learn from them and the safeguard judges them by its guard alone. The parts the tool
+do not learn from them and the safeguard judges them by its guard alone. That bound holds for
+friction within ``mu``, and the wrist checks it where one part is touched: Coulomb friction keeps
+a contact's tangential force within ``mu`` times its normal force, sliding or stuck, so the
+ratio of the compensated contact force's tangential to its normal part (beyond
+:data:`FRICTION_CHECK_FORCE`) is a lower value of the TRUE ``mu``; the corner's bound counts
+the largest such ratio where it exceeds the key (the ``friction_*`` counters). The parts the tool
 does not touch are guarded: the feed rate slows the path so that its reference runs into none
 faster than ``v_a + k max(g - g_0, 0)`` (``mujoco.path.approach_speed``, ``guard_rate`` and
 ``part_tolerance`` plus ``crease_ramp``, ``g`` the gap to it), and the controller's guard
@@ -146,6 +151,11 @@ DISTURBANCE_GAIN: float = 0.15
 #: A believed normal that turned further in one control period [rad] crossed a corner (a jump,
 #: not a curvature): no curvature is fed forward that period.
 MAX_NORMAL_STEP: float = 0.1
+
+#: The compensated normal force [N] above which a step of one part in contact measures the
+#: friction it asks (the tangential over the normal part of the wrist's contact force): at
+#: 0.02 N of the compensation's noise the ratio is read within 0.02 there.
+FRICTION_CHECK_FORCE: float = 1.0
 
 #: The bytes of three floats, as those of a (3,) float array (``ndarray.tobytes``).
 _pack3 = struct.Struct("3d").pack
@@ -483,6 +493,11 @@ class MujocoPlant(ArmPlant):
         # within the tolerance and the corner ramp the tool runs into a part at v_a
         controller.guard_tolerance = pc.part_tolerance + pc.crease_ramp
         self._friction_bound = pc.friction_bound
+        # the friction the corner's reading bound counts: the configured bound, raised to the
+        # largest ratio the wrist has measured on one part (over every episode)
+        self._friction_used = pc.friction_bound
+        # friction matters to the reading's bound only where corners can form
+        self._several_parts = isinstance(self.believed_surface, Assembly)
         self._crease_ramp = pc.crease_ramp
         # parts within this gap are guarded: where the path's speed could outrun the guard
         self._lookahead = controller.guard_tolerance + 2.0 * pc.speed / pc.guard_rate + 0.001
@@ -511,6 +526,8 @@ class MujocoPlant(ArmPlant):
         self._tare_pending = True
         self._f_wrist = 0.0
         self._path_sq, self._path_steps, self._path_max = 0.0, 0, 0.0
+        # the friction the contacts asked: steps read, the largest ratio, steps beyond the bound
+        self._friction_steps, self._friction_max, self._friction_beyond = 0, 0.0, 0
         self._a_tool = np.zeros(3)  # the tool centre's acceleration estimate [m/s^2]
         self._n_axis = tuple(self._normal_in_world.tolist())  # the normal the tool axis follows
         self._axis_key = self._normal_in_world.tobytes()
@@ -584,9 +601,37 @@ class MujocoPlant(ArmPlant):
                 "path_error_max_um": int(round(1e6 * self._path_max)),
                 "path_error_steps": int(self._path_steps),
                 "guarded_steps": int(self._guarded_steps),
+                "friction_checked_steps": int(self._friction_steps),
+                "friction_ratio_max_permille": int(round(1e3 * self._friction_max)),
+                "friction_beyond_bound_steps": int(self._friction_beyond),
+                "friction_bound_used_permille": int(round(1e3 * self._friction_used)),
                 "mujoco_warnings": int(warnings)}
 
     # ------------------------------------------------------------------ internals
+
+    def _check_friction(self, reading: np.ndarray, R_hat: np.ndarray, n: np.ndarray,
+                        f_n: float) -> None:
+        """Count the friction one part in contact asks against ``mujoco.path.friction_bound``.
+
+        The wrist's contact force ``F`` (compensated, as its normal part ``f_n = n . F``)
+        has the tangential part ``|F - f_n n|``; Coulomb friction keeps it within ``mu f_n``
+        whether the tool slides or sticks, so a ratio beyond the bound shows friction (or a
+        normal) the corner's reading bound does not cover: from then on that bound counts the
+        ratio instead (it only grows, over every episode).
+        """
+        F = self.wrist.contact_force_in_world(reading, R_hat, self._a_tool)
+        f0, f1, f2 = F.tolist()
+        n0, n1, n2 = n.tolist()
+        along = f0 * n0 + f1 * n1 + f2 * n2
+        t0, t1, t2 = f0 - along * n0, f1 - along * n1, f2 - along * n2
+        ratio = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2) / f_n
+        self._friction_steps += 1
+        if ratio > self._friction_max:
+            self._friction_max = ratio
+        if ratio > self._friction_bound:
+            self._friction_beyond += 1
+            if ratio > self._friction_used:
+                self._friction_used = ratio
 
     def _sensed_force(self) -> float:
         """The compensated wrist reading on the believed normal (0 before the tare)."""
@@ -599,7 +644,7 @@ class MujocoPlant(ArmPlant):
         controller.observe(q_m, v_m, sensors.z_m)
         c_hat, v_hat = controller.p_in_world, controller.twist[:3]
         axis = contact_axis(self.believed_surface, c_hat, self._radius, self._lookahead,
-                            self._friction_bound, self._crease_ramp)
+                            self._friction_used, self._crease_ramp)
         n, gain = axis.normal_in_world, axis.gain
         ref = self.reference
         last = len(ref.t) - 1
@@ -670,6 +715,9 @@ class MujocoPlant(ArmPlant):
             controller.disturbance[:] = 0.0
             self._disturbed = False
         f_wrist = self.wrist.normal_force(reading, R_hat, self._a_tool, n)
+        if (f_wrist < -FRICTION_CHECK_FORCE and gain == 1.0 and axis.ahead is None
+                and self._several_parts):
+            self._check_friction(reading, R_hat, n, -f_wrist)
         projection = axis.projection
         # along the axis of several parts: the bound on their summed force
         if projection != 1.0:

@@ -266,6 +266,48 @@ def test_trend_fit_recovers_kelvin_voigt_inside_box(rng):
     assert best <= costs.min() * (1.0 + 1e-9)
 
 
+def test_the_grid_fit_is_the_same_floats_as_each_settings_own_factor(rng):
+    """The fit keeps the data's products and correlations over its grid; each setting's
+    likelihood and trend are still those of its own covariance built from scratch, bit for
+    bit, so the grid picks the same setting (here a softening law, 150 samples)."""
+    from robot_safety.gp.model import robust_cholesky
+
+    S = np.column_stack([rng.uniform(0.0005, 0.01, 150), rng.normal(0, 0.02, 150)])
+    F = -1000.0 * S[:, 0] * (1.0 + 30.0 * S[:, 0]) - 10.0 * S[:, 1] \
+        + 0.02 * rng.standard_normal(150)
+    box = (np.array([900.0, 5.0]), np.array([1200.0, 30.0]))
+    grid = FitGrid((0.1, 1.0, 10.0), (0.3, 3.0), (0.3, 1.0))
+    gp = VaryingCoefficientGP(LS, (800.0, 15.0), 0.02)
+    gp.set_data(S, F)
+    theta = gp.fit(F, (800.0, 15.0), LS, grid, np.array([1080.0, 20.0]), box)
+    best, best_lml = None, -np.inf
+    for fl in grid.length_x:
+        for f1 in grid.amplitude_1:
+            for f2 in grid.amplitude_2:
+                ref = VaryingCoefficientGP(np.array([LS[0] * fl, LS[1]]),
+                                           (800.0 * f1, 15.0 * f2), 0.02)
+                ref.set_data(S, F)
+                L = robust_cholesky(ref.covariance(S, S) + np.diag(ref._noise_var))
+                np.testing.assert_array_equal(ref._L, L)
+                th = box_least_squares_of(ref, S, F, box)
+                ref.set_targets(F + S @ th)
+                lml = ref.log_marginal_likelihood()
+                if lml > best_lml:
+                    best, best_lml = (ref.amplitudes, ref.length_scales.copy(), th), lml
+    assert best is not None
+    assert gp.amplitudes == best[0]
+    np.testing.assert_array_equal(gp.length_scales, best[1])
+    np.testing.assert_array_equal(theta, best[2])
+    assert gp.log_marginal_likelihood() == best_lml
+    assert gp._fit_terms is None  # nothing kept beyond the fit
+
+
+def box_least_squares_of(gp, S, F, box):
+    from robot_safety.gp.varying import box_least_squares
+
+    return box_least_squares(gp.whiten(S), -gp.whiten(F), box[0], box[1])
+
+
 def test_box_least_squares_matches_scipy(rng):
     from scipy.optimize import lsq_linear
 

@@ -135,6 +135,9 @@ class VaryingCoefficientGP:
         self._Kinv_cache: np.ndarray | None = None
         self._query_cache: tuple[Any, ...] | None = None
         self._lowrank: ProjectedPosterior | None = None
+        #: while :meth:`fit` runs: ``(l_x, x x', xdot xdot', rho_v, rho_x)`` over the data, the
+        #: factors of the data's covariance that its grid leaves unchanged (at the grid's l_x)
+        self._fit_terms: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.set_amplitudes(amplitudes)
 
     # -- hyper-parameters and data --------------------------------------------------------
@@ -202,7 +205,14 @@ class VaryingCoefficientGP:
         if n == 0:
             self._L, self._alpha, self._Kinv_cache = np.zeros((0, 0)), np.zeros(0), None
             return
-        K = self.covariance(self.S, self.S) + np.diag(self._noise_var)
+        terms = self._fit_terms
+        if terms is not None and terms[0] == float(self.length_scales[0]):
+            # covariance(S, S) from the grid's kept factors: the same operations, in order
+            _, O1, O2, R_v, R_x = terms
+            a1, a2 = self.amplitudes
+            K = (a1 * a1 * O1 + a2 * a2 * O2 * R_v) * R_x + np.diag(self._noise_var)
+        else:
+            K = self.covariance(self.S, self.S) + np.diag(self._noise_var)
         self._L = robust_cholesky(K)
         self._alpha = cho_solve((self._L, True), self.Z)
         self._Kinv_cache = None
@@ -426,19 +436,32 @@ class VaryingCoefficientGP:
             return theta
         best = (base_amplitudes, base_ls, theta)
         best_lml = -math.inf
-        for fl in grid.length_x:
-            self.length_scales = np.array([base_ls[0] * fl, base_ls[1]])
-            for f1 in grid.amplitude_1:
-                for f2 in grid.amplitude_2:
-                    self.set_amplitudes((base_amplitudes[0] * f1, base_amplitudes[1] * f2))
-                    th = theta
-                    if box is not None:
-                        th = box_least_squares(self.whiten(self.S), -self.whiten(F), box[0],
-                                               box[1])
-                    self.set_targets(F + self.S @ th)
-                    lml = self.log_marginal_likelihood()
-                    if lml > best_lml:
-                        best, best_lml = (self.amplitudes, self.length_scales.copy(), th), lml
+        S = self.S
+        # the products and the rate's correlation are the same over the grid, rho_x over each
+        # length scale: kept, the grid's covariances are the same floats in a third of the time
+        O1, O2 = np.outer(S[:, 0], S[:, 0]), np.outer(S[:, 1], S[:, 1])
+        try:
+            for fl in grid.length_x:
+                self.length_scales = np.array([base_ls[0] * fl, base_ls[1]])
+                if self._fit_terms is None:
+                    R_v = self._rate_correlation(S, S)
+                else:
+                    R_v = self._fit_terms[3]
+                self._fit_terms = (float(self.length_scales[0]), O1, O2, R_v,
+                                   self.x_correlation(S, S))
+                for f1 in grid.amplitude_1:
+                    for f2 in grid.amplitude_2:
+                        self.set_amplitudes((base_amplitudes[0] * f1, base_amplitudes[1] * f2))
+                        th = theta
+                        if box is not None:
+                            th = box_least_squares(self.whiten(self.S), -self.whiten(F),
+                                                   box[0], box[1])
+                        self.set_targets(F + self.S @ th)
+                        lml = self.log_marginal_likelihood()
+                        if lml > best_lml:
+                            best, best_lml = (self.amplitudes, self.length_scales.copy(), th), lml
+        finally:
+            self._fit_terms = None
         self.length_scales = best[1]
         self.set_amplitudes(best[0])
         self.set_targets(F + self.S @ best[2])

@@ -440,6 +440,9 @@ class ContactAxis(NamedTuple):
             ramp`` (None: no corner ahead). The reading along ``u_j`` divided by ``gamma_j``
             bounds the force now as well; blended with the reading along ``u`` by ``w`` it
             meets the corner's bound without a jump.
+        normals: where several parts may share the force (a corner, or a corner ahead), the
+            normals of the parts in contact and of the corner ahead's part; otherwise empty.
+        depths: their penetrations ``x_i`` [m] (the corner ahead's negative: its gap).
     """
 
     x: float
@@ -448,6 +451,8 @@ class ContactAxis(NamedTuple):
     projection: float
     clear: tuple[tuple[float, np.ndarray], ...]
     ahead: tuple[np.ndarray, float, float] | None = None
+    normals: tuple[np.ndarray, ...] = ()
+    depths: tuple[float, ...] = ()
 
 
 def _corner_axis(normals: list[np.ndarray], friction: float,
@@ -523,10 +528,16 @@ def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: floa
             touching = several
             u, gain, gamma = corner
             x = float(sum(xs[i] for i in several))
+    in_contact = tuple(found[t].normal_in_world for t in touching)
+    depths = tuple(xs[t] for t in touching)
     if lookahead <= 0.0:
-        return ContactAxis(x, u, gain, gamma, ())
+        shared = len(touching) > 1
+        return ContactAxis(x, u, gain, gamma, (), None, in_contact if shared else (),
+                           depths if shared else ())
     clear = []
     ahead: tuple[np.ndarray, float, float] | None = None
+    ahead_normal: np.ndarray | None = None
+    ahead_depth = 0.0
     for i, (sd, xi) in enumerate(zip(found, xs, strict=True)):
         if i in touching or not -xi < lookahead:
             continue
@@ -534,11 +545,15 @@ def contact_axis(workpiece: Workpiece, centre_in_world: np.ndarray, radius: floa
         w = 1.0 + xi / ramp if ramp > 0.0 else 0.0
         if w > 0.0 and deepest_x > 0.0 and (ahead is None or w > ahead[2]):
             # a corner ahead of a tool in contact: the axis and projection it will have
-            corner = _corner_axis([found[t].normal_in_world for t in touching]
-                                  + [sd.normal_in_world], friction)
+            corner = _corner_axis([*in_contact, sd.normal_in_world], friction)
             if corner is not None:
-                ahead = (corner[0], corner[2], w)
-    return ContactAxis(x, u, gain, gamma, tuple(clear), ahead)
+                ahead, ahead_normal, ahead_depth = ((corner[0], corner[2], w),
+                                                    sd.normal_in_world, xi)
+    if ahead_normal is not None:
+        in_contact, depths = (*in_contact, ahead_normal), (*depths, ahead_depth)
+    shared = len(in_contact) > 1
+    return ContactAxis(x, u, gain, gamma, tuple(clear), ahead, in_contact if shared else (),
+                       depths if shared else ())
 
 
 #: Shape name -> class (the ``shape`` key of :func:`make_workpiece`).

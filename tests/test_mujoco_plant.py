@@ -89,6 +89,27 @@ def test_wrist_compensation_recovers_the_contact_force_exactly() -> None:
         assert comp.normal_force(reading, R, a, n) == pytest.approx(-n @ f_contact, abs=1e-12)
 
 
+def test_wrist_compensation_recovers_the_contacts_torque_about_the_ball_exactly() -> None:
+    """Synthetic readings of a tool whose mass sits at the ball's centre ``c``: the flange's
+    torque about the sensor ``tau_s = -tau_c - (s - c) x F_flange`` (the moment balance about
+    ``c``), with offsets on force and torque, taken out by the tare at rest in free space."""
+    rng = np.random.default_rng(4)
+    m, g = 0.2, np.array([0.0, 0.0, -9.81])
+    lever = np.array([0.0, 0.0, -0.01])  # s - c in the sensor's axes
+    b_f, b_t = rng.normal(size=3), rng.normal(scale=0.1, size=3)
+    comp = WristForceTorqueCompensation(m)
+    R0 = pin.exp3(rng.normal(size=3))
+    flange0 = R0.T @ (-m * g)
+    comp.tare(flange0 + b_f, R0, -np.cross(lever, flange0) + b_t, lever)
+    for _ in range(20):
+        R = pin.exp3(rng.normal(size=3))
+        a, f_c, tau_c = rng.normal(size=3), rng.normal(scale=5.0, size=3), rng.normal(size=3)
+        flange = R.T @ (m * (a - g) - f_c)  # in the sensor's axes
+        tau_s = R.T @ (-tau_c) - np.cross(lever, flange)
+        got = comp.contact_torque_in_world(flange + b_f, tau_s + b_t, R, lever)
+        np.testing.assert_allclose(got, tau_c, atol=1e-12)
+
+
 def test_the_wrist_sensor_is_tared_in_free_space_and_reads_the_press() -> None:
     """The loop's measured force is the tared, compensated F/T reading on the believed normal."""
     cfg = load_config("panda_mj_press", [*NOISE_FREE, "mujoco.tool.mass=0.5"])
@@ -224,6 +245,31 @@ def test_the_friction_the_wrist_measures_raises_the_corners_bound_beyond_its_key
     assert len(two) >= 10
     f_wrist = np.asarray(traj.signals["f_wrist"])
     assert np.all(f_wrist[two] <= traj.f_true[two] + 0.06)
+
+
+@pytest.mark.parametrize("guarded", [True, False])
+def test_the_wrenchs_bound_reads_the_table_beside_the_edge_and_bounds_the_corner(guarded,
+                                                                               ) -> None:
+    """The same wipe with ``mujoco.path.wrench_bound``: beside the plate's edge (one part in
+    contact, the corner ahead) the reading is the tighter of the projection's blend and the
+    wrench's bound, which reads the table's force where the blend read up to 9.5 N more
+    (measured without it): at most 2 N more (measured 1.1 N; 0.48 N at the 99th percentile).
+    In the corner it still bounds the summed normal force, less the compensation's error while
+    sliding (0.074 N at most, the module's table; measured: never below the sum)."""
+    sets = [*CREASE, "mujoco.path.wrench_bound=true"]
+    # guarded, the ball reaches the edge about 3.5 s in (at the table's full force)
+    sets += ["sim.duration=5.0"] if guarded else ["mujoco.path.approach_speed=1.0"]
+    run = run_filter(load_config("panda_mj_wipe", sets), "none")
+    traj, counters = run.final.trajectory, run.final.counters
+    contacts = np.asarray(traj.signals["contacts"])
+    f_wrist = np.asarray(traj.signals["f_wrist"])
+    two = np.flatnonzero(contacts >= 2)
+    assert len(two) >= 10
+    assert np.all(f_wrist[two] <= traj.f_true[two] + 0.1)
+    one = np.flatnonzero((contacts == 1) & (traj.t > 1.0))
+    assert np.all(f_wrist[one] >= traj.f_true[one] - 2.0)
+    assert np.quantile(traj.f_true[one] - f_wrist[one], 0.99) < 0.6
+    assert counters["wrench_bound_tighter_steps"] > 0.9 * counters["wrench_bound_steps"] > 100
 
 
 def test_the_guard_adds_only_what_keeps_the_approach_admitted() -> None:
@@ -438,3 +484,16 @@ def test_the_bundled_wipe_completes_at_the_plates_corner(monkeypatch) -> None:
     assert run.final.counters["path_error_steps"] > 1000  # the path ran into the corner
     monkeypatch.setattr(force_bound, "JITTER_SIGMAS", 0.0)
     assert not run_filter(cfg, "gpracbf").completed
+
+
+@pytest.mark.slow
+def test_the_bundled_wipe_with_the_wrenchs_bound_completes_at_a_smaller_margin() -> None:
+    """``panda_mj_wipe`` with ``mujoco.path.wrench_bound``: safe over every step of every
+    episode, complete, and nearer the limit than with the projection's blend alone (measured
+    1.13 N against 2.00 N of constrained mean margin)."""
+    from robot_safety.metrics import summarize
+
+    cfg = load_config("panda_mj_wipe", ["replay.enabled=false", "mujoco.path.wrench_bound=true"])
+    s = summarize(run_filter(cfg, "gpracbf"), cfg.f_limit)
+    assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
+    assert s.completed and s.constrained_mean_margin_N < 1.5

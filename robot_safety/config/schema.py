@@ -514,6 +514,12 @@ class MujocoPathConfig:
                             "it will make [m] (0: at contact, a jump)", ge=0.0, le=0.05)
     part_tolerance: float = _f(2e-5, doc="how much closer than believed a part may lie [m]: "
                                "the guards count the gap from it", ge=0.0, le=0.01)
+    wrench_bound: bool = _f(False, doc="with several parts within reach of a ball tool, also "
+                            "bound their summed force by the wrist's whole wrench (its torque "
+                            "about the ball's centre is friction's alone) and take the tighter "
+                            "bound: exact beside an edge, where the projection reads up to "
+                            "twice the force; off by default (docs/method.md, the MuJoCo "
+                            "section: a heavy tool on a stiff convex edge then rides the limit)")
 
 
 @dataclass(frozen=True)

@@ -116,13 +116,41 @@ class WristForceTorqueCompensation:
         self._tare = np.zeros(3)
         self._R_tare = np.eye(3)
         self._offset = self._weight_up.copy()
+        self._torque_bias = np.zeros(3)
 
-    def tare(self, force_in_sensor: np.ndarray, R_sensor_in_world: np.ndarray) -> None:
-        """Take the reading (3,) [N] at rest in free space, at the sensor's orientation."""
+    def tare(self, force_in_sensor: np.ndarray, R_sensor_in_world: np.ndarray,
+             torque_in_sensor: np.ndarray | None = None,
+             lever_in_sensor: np.ndarray | None = None) -> None:
+        """Take the reading (3,) [N] at rest in free space, at the sensor's orientation.
+
+        With the torque [N m] and the lever ``s - c`` from the tool's centre of mass to the
+        sensor, in its axes [m], the torque's offset too (:meth:`contact_torque_in_world`).
+        """
         self._tare = np.array(force_in_sensor, dtype=float)
         self._R_tare = np.array(R_sensor_in_world, dtype=float)
         # R^T F_contact = R^T m (a_c - g) - (F_s - T) - R_0^T m (-g): its constant part
         self._offset = self._R_tare.T @ self._weight_up - self._tare
+        if torque_in_sensor is not None and lever_in_sensor is not None:
+            # at rest in free space the contacts' torque is 0: what the sensor reads beyond
+            # the flange's moment of the tool's support is its offset
+            self._torque_bias = (np.asarray(torque_in_sensor, dtype=float)
+                                 + np.cross(lever_in_sensor, self._tare + self._offset))
+
+    def contact_torque_in_world(self, force_in_sensor: np.ndarray,
+                                torque_in_sensor: np.ndarray, R_sensor_in_world: np.ndarray,
+                                lever_in_sensor: np.ndarray) -> np.ndarray:
+        """The contacts' torque about the tool's centre of mass ``c`` (3,) [N m], in world.
+
+        The tool's moment balance about ``c``, where its weight and ``m a_c`` act: the
+        flange's torque there, ``tau_s + (s - c) x F_s`` (the sensor's wrench at ``s``, the
+        tare's offsets taken out), and the contacts' cancel but for ``I alpha + omega x I
+        omega``, which a ball's centre leaves out (isotropic, 8e-6 kg m^2 for 0.2 kg of
+        r = 1 cm: 8e-5 N m at 10 rad/s^2, a friction error of 8 mN at that radius).
+        """
+        flange = np.asarray(force_in_sensor, dtype=float) + self._offset  # F_s less its bias
+        moment = (np.asarray(torque_in_sensor, dtype=float) - self._torque_bias
+                  + np.cross(lever_in_sensor, flange))
+        return -(np.asarray(R_sensor_in_world) @ moment)
 
     def contact_force_in_world(self, force_in_sensor: np.ndarray, R_sensor_in_world: np.ndarray,
                                a_com_in_world: np.ndarray) -> np.ndarray:

@@ -143,6 +143,7 @@ from robot_safety.workpiece import (
     rotation_from_rpy,
     workpiece_arrays,
 )
+from robot_safety.wrench_bound import summed_normal_bound
 
 #: Gain of the low-pass on the task's disturbance acceleration the guards count (a time
 #: constant of about 6 control periods) [-].
@@ -156,6 +157,14 @@ MAX_NORMAL_STEP: float = 0.1
 #: friction it asks (the tangential over the normal part of the wrist's contact force): at
 #: 0.02 N of the compensation's noise the ratio is read within 0.02 there.
 FRICTION_CHECK_FORCE: float = 1.0
+
+#: What the compensated wrench's error may add to a contact's friction force [N]: the friction
+#: cones of the wrench's bound are widened by it (``robot_safety.wrench_bound``), by the first
+#: of these that explains the wrench: five times the compensation's 0.02 N RMS in contact,
+#: then its largest error at an impact (0.6 N, the module's table). A wrench neither explains
+#: (friction beyond the cones, a part not counted, a larger error) keeps the projection's bound:
+#: a wider cone could then read less than the sum (measured: 0.21 N at friction 1.5 with 2 N).
+WRENCH_SLACKS: tuple[float, ...] = (0.1, 0.6)
 
 #: The bytes of three floats, as those of a (3,) float array (``ndarray.tobytes``).
 _pack3 = struct.Struct("3d").pack
@@ -327,6 +336,10 @@ class MujocoArmWorld(ArmWorld):
         """The wrist F/T sensor's force (3,) [N] in its axes."""
         return np.asarray(self.mujoco.ft_force())
 
+    def ft_torque(self) -> np.ndarray:
+        """The wrist F/T sensor's torque about its site (3,) [N m] in its axes."""
+        return np.asarray(self.mujoco.ft_reading().torque)
+
     def _update(self) -> None:
         w = self.mujoco
         self._q, self._v = w.q, w.v
@@ -497,7 +510,11 @@ class MujocoPlant(ArmPlant):
         # largest ratio the wrist has measured on one part (over every episode)
         self._friction_used = pc.friction_bound
         # friction matters to the reading's bound only where corners can form
-        self._several_parts = isinstance(self.believed_surface, Assembly)
+        self._several_parts = len(self.workpieces) > 1
+        # a ball's contacts lie at c - r n_i: the wrist's torque about its centre is their
+        # friction's (robot_safety.wrench_bound); the lever s - c to the sensor, in its axes
+        self._wrench = pc.wrench_bound and self.tool.shape == "sphere"
+        self._lever = (np.array([0.0, 0.0, -self.tool.extent]) - self.tool.centre_in_tool)
         self._crease_ramp = pc.crease_ramp
         # parts within this gap are guarded: where the path's speed could outrun the guard
         self._lookahead = controller.guard_tolerance + 2.0 * pc.speed / pc.guard_rate + 0.001
@@ -528,6 +545,8 @@ class MujocoPlant(ArmPlant):
         self._path_sq, self._path_steps, self._path_max = 0.0, 0, 0.0
         # the friction the contacts asked: steps read, the largest ratio, steps beyond the bound
         self._friction_steps, self._friction_max, self._friction_beyond = 0, 0.0, 0
+        # steps the wrench bounded several parts' force, and those it read less than the axis
+        self._wrench_steps, self._wrench_tighter = 0, 0
         self._a_tool = np.zeros(3)  # the tool centre's acceleration estimate [m/s^2]
         self._n_axis = tuple(self._normal_in_world.tolist())  # the normal the tool axis follows
         self._axis_key = self._normal_in_world.tobytes()
@@ -605,6 +624,8 @@ class MujocoPlant(ArmPlant):
                 "friction_ratio_max_permille": int(round(1e3 * self._friction_max)),
                 "friction_beyond_bound_steps": int(self._friction_beyond),
                 "friction_bound_used_permille": int(round(1e3 * self._friction_used)),
+                "wrench_bound_steps": int(self._wrench_steps),
+                "wrench_bound_tighter_steps": int(self._wrench_tighter),
                 "mujoco_warnings": int(warnings)}
 
     # ------------------------------------------------------------------ internals
@@ -699,7 +720,7 @@ class MujocoPlant(ArmPlant):
         R_hat = controller.R_in_world
         reading = world.ft_force()
         if self._tare_pending:  # at rest in free space: the episode's first sample
-            self.wrist.tare(reading, R_hat)
+            self.wrist.tare(reading, R_hat, world.ft_torque(), self._lever)
             self._tare_pending = False
         elif self._accel_gain == 1.0:  # its acceleration: the velocity differenced
             self._a_tool = (v_hat - self._v_tool) * self._inv_dt
@@ -727,6 +748,20 @@ class MujocoPlant(ArmPlant):
             f_j = self.wrist.normal_force(reading, R_hat, self._a_tool, u_j) / gamma_j
             f_wrist += w * (f_j - f_wrist)
             projection = 1.0 / ((1.0 - w) / projection + w / gamma_j)
+        if axis.normals and self._wrench:  # the wrench's own bound, where it is tighter
+            F = self.wrist.contact_force_in_world(reading, R_hat, self._a_tool)
+            tau = self.wrist.contact_torque_in_world(reading, world.ft_torque(), R_hat,
+                                                     self._lever)
+            bound = None
+            for slack in WRENCH_SLACKS:  # the least slack that explains the wrench
+                bound = summed_normal_bound(F, tau, axis.normals, self._radius,
+                                            self._friction_used, slack, axis.depths)
+                if bound is not None:
+                    break
+            self._wrench_steps += 1
+            if bound is not None and -bound > f_wrist:
+                f_wrist = -bound
+                self._wrench_tighter += 1
         self._f_wrist = f_wrist
         f_meas = sensors.read_force(f_wrist)
         self._f_meas = f_meas

@@ -42,7 +42,11 @@ friction within ``mu``, and the wrist checks it where one part is touched: Coulo
 a contact's tangential force within ``mu`` times its normal force, sliding or stuck, so the
 ratio of the compensated contact force's tangential to its normal part (beyond
 :data:`FRICTION_CHECK_FORCE`) is a lower value of the TRUE ``mu``; the corner's bound counts
-the largest such ratio where it exceeds the key (the ``friction_*`` counters). The parts the tool
+the largest such ratio where it exceeds the key (the ``friction_*`` counters). With
+``mujoco.path.wrench_bound`` (off by default) the wrist's torque about the ball's centre, which
+is friction's alone, bounds the sum too (:func:`~robot_safety.wrench_bound.summed_normal_bound`;
+exact beside an edge, where the projection's blend reads up to twice the force), and the
+tighter of the two is reported (the ``wrench_bound_*`` counters). The parts the tool
 does not touch are guarded: the feed rate slows the path so that its reference runs into none
 faster than ``v_a + k max(g - g_0, 0)`` (``mujoco.path.approach_speed``, ``guard_rate`` and
 ``part_tolerance`` plus ``crease_ramp``, ``g`` the gap to it), and the controller's guard

@@ -102,8 +102,8 @@ def _cone_interval(a: np.ndarray, b: np.ndarray, c: float, d: float, mu: float,
 
 def summed_normal_bound(force: np.ndarray, torque: np.ndarray,
                         normals: Sequence[np.ndarray], radius: float, friction: float,
-                        slack: float = 0.0, depths: Sequence[float] | None = None,
-                        ) -> float | None:
+                        slacks: Sequence[float] = (0.0,),
+                        depths: Sequence[float] | None = None) -> float | None:
     """The largest ``sum_i f_i`` of a ball's contacts admitted by its contact wrench [N].
 
     Args:
@@ -112,9 +112,11 @@ def summed_normal_bound(force: np.ndarray, torque: np.ndarray,
         normals: the outward unit normals ``n_i`` of the parts it may touch (one or two).
         radius: the ball's radius ``r`` [m], > 0.
         friction: the friction bound ``mu`` [-], >= 0.
-        slack: what the wrench's error may add to each friction force [N], >= 0: the cones
-            widened by it (``|t_i| <= mu f_i + slack``), so that a wrench a little off the
-            model (its noise, the compensation's error) still has splits to bound.
+        slacks: what the wrench's error may add to each friction force [N], each >= 0, in
+            the order tried: the cones widened by it (``|t_i| <= mu f_i + slack``), so that a
+            wrench a little off the model (its noise, the compensation's error) still has
+            splits to bound. The bound is the first slack's that gives one (one
+            factorization for all of them).
         depths: each part's penetration ``x_i`` [m] (None: zeros). A part pressed in by
             ``x_i`` takes its contact point half that deeper, at ``r - x_i / 2`` from the
             centre (between the ball's surface and the part's; MuJoCo's point): the friction's
@@ -154,6 +156,19 @@ def summed_normal_bound(force: np.ndarray, torque: np.ndarray,
     x0 = Vt[keep].T @ ((U[:, keep].T @ rhs) / sv[keep])
     v = Vt[null][0]
     size = float(np.linalg.norm(rhs))
+    for slack in slacks:
+        bound = _largest_on_line(x0, v, friction, slack, size)
+        if bound is not None:
+            return bound
+    return None
+
+
+def _largest_on_line(x0: np.ndarray, v: np.ndarray, friction: float, slack: float,
+                     size: float) -> float | None:
+    """The largest ``f_1 + f_2`` on the line ``x0 + s v`` of splits within the cones, or None.
+
+    ``x`` = ``(f_1, t_1, f_2, t_2)`` (6,); None where the cones leave no split or no upper end.
+    """
     lo, hi = -math.inf, math.inf
     for i in range(2):
         j = 3 * i

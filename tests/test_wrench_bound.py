@@ -126,7 +126,7 @@ def test_the_slack_widens_the_cones_so_a_noisy_wrench_keeps_its_bound() -> None:
         F = f * table + t + 0.02 * rng.standard_normal(3)
         tau = -R * np.cross(table, t)
         plain += summed_normal_bound(F, tau, [table, edge], R, 1.0) is not None
-        bound = summed_normal_bound(F, tau, [table, edge], R, 1.0, slack=0.1)
+        bound = summed_normal_bound(F, tau, [table, edge], R, 1.0, slacks=(0.1,))
         if bound is None:
             continue
         widened += 1

@@ -440,13 +440,12 @@ class VaryingCoefficientGP:
         # the products and the rate's correlation are the same over the grid, rho_x over each
         # length scale: kept, the grid's covariances are the same floats in a third of the time
         O1, O2 = np.outer(S[:, 0], S[:, 0]), np.outer(S[:, 1], S[:, 1])
+        R_v: np.ndarray | None = None  # at the grid's rate length scale, base_ls[1]
         try:
             for fl in grid.length_x:
                 self.length_scales = np.array([base_ls[0] * fl, base_ls[1]])
-                if self._fit_terms is None:
+                if R_v is None:
                     R_v = self._rate_correlation(S, S)
-                else:
-                    R_v = self._fit_terms[3]
                 self._fit_terms = (float(self.length_scales[0]), O1, O2, R_v,
                                    self.x_correlation(S, S))
                 for f1 in grid.amplitude_1:

@@ -756,12 +756,9 @@ class MujocoPlant(ArmPlant):
             F = self.wrist.contact_force_in_world(reading, R_hat, self._a_tool)
             tau = self.wrist.contact_torque_in_world(reading, world.ft_torque(), R_hat,
                                                      self._lever)
-            bound = None
-            for slack in WRENCH_SLACKS:  # the least slack that explains the wrench
-                bound = summed_normal_bound(F, tau, axis.normals, self._radius,
-                                            self._friction_used, slack, axis.depths)
-                if bound is not None:
-                    break
+            # the least slack that explains the wrench
+            bound = summed_normal_bound(F, tau, axis.normals, self._radius,
+                                        self._friction_used, WRENCH_SLACKS, axis.depths)
             self._wrench_steps += 1
             if bound is not None and -bound > f_wrist:
                 f_wrist = -bound

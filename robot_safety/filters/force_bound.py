@@ -112,9 +112,9 @@ JITTER_SIGMAS: float = 4.0
 #: in 0.16 % of tares, 1.75 and 2 in none of 50,000 simulated ones.
 NOISE_TEST_FACTOR: float = 2.0
 
-#: The mode recorded for a step whose reading is no sample of the contact law
-#: (``AxisState.law_sample`` False: a bound on several contacts' summed force): neither a force
-#: nor an acceleration sample is taken from it.
+#: The mode recorded for a step that is no sample of the axis's models (``AxisState.law_sample``
+#: False: a bound on several contacts' summed force, or another part within the guards' reach):
+#: neither a force nor an acceleration sample is taken from it, nor a window across it.
 NOT_A_SAMPLE: int = -1
 
 #: Confidence (std-devs) of the onset's and the damping's estimates.
@@ -428,6 +428,7 @@ class ForceBoundFilter(SafetyFilter):
         # steps (over every episode) the reading's rate cap set the speed, the reading was a
         # bound on several contacts (AxisState.projection < 1), and its smallest projection
         self.cap_steps, self.bound_readings, self.min_projection = 0, 0, 1.0
+        self.other_part_steps = 0  # steps with another part within the guards' reach
         # what the episode applied, for learning online; how much of it is learned
         self._episode: list[tuple[float, float, float, float, int]] = []
         self._learned_upto = 0
@@ -762,7 +763,8 @@ class ForceBoundFilter(SafetyFilter):
                 return meas
         if self.bias == 0.0:
             return meas
-        return AxisState(meas.x, meas.xdot, meas.f - self.bias, meas.projection)
+        return AxisState(meas.x, meas.xdot, meas.f - self.bias, meas.projection,
+                         meas.other_part)
 
     def _check_noise(self) -> None:
         """The tare's readings against the declared noise (:data:`NOISE_TEST_FACTOR`).
@@ -1248,9 +1250,11 @@ class ForceBoundFilter(SafetyFilter):
 
     def observe(self, meas: AxisState, out: FilterOutput) -> None:
         """Keep what the step applied (the tared reading, the command, the safeguard's mode)."""
-        if not meas.law_sample:
+        if meas.projection < 1.0:
             self.bound_readings += 1
             self.min_projection = min(self.min_projection, meas.projection)
+        if meas.other_part:
+            self.other_part_steps += 1
         self._episode.append((meas.x, meas.xdot, meas.f, out.u,
                               sample_mode(out.mode, meas.law_sample)))
         recent = self._recent
@@ -1517,6 +1521,13 @@ class ForceBoundFilter(SafetyFilter):
                 f"summed force (smallest projection {self.min_projection:.3f})",
                 "not learned; judged by the guard alone and capped on the reading, its noise "
                 "and slope 1 / projection times the sensor's and the law's"))
+        if self.other_part_steps:
+            out.append(Assumption(
+                "the axis's models are the axis's alone", None,
+                f"{self.other_part_steps} steps over every episode had another part within "
+                f"the guards' reach (the guards act on the tool; the axis may switch parts)",
+                "not learned: neither a force nor an acceleration sample, nor a window "
+                "across them"))
         out.append(Assumption(
             "the bound holds", None, "checked every step against the sensor",
             "the safeguard falls back on a contradiction (fallback_events)"))
@@ -1545,7 +1556,8 @@ class ForceBoundFilter(SafetyFilter):
                 "theta_hat_final": self.bound.theta.tolist(), "alpha1": self.alpha1,
                 "shift_m": self.shift, "damping_Ns_per_m": self.damping,
                 "trusted_depth_m": self.x_trust, "reach_depth_m": self.x_reach,
-                "rate_cap_steps": self.cap_steps, "learning_status": self.learning_status,
+                "rate_cap_steps": self.cap_steps,
+                "other_part_steps": self.other_part_steps, "learning_status": self.learning_status,
                 "assumptions": [a.to_dict() for a in self.assumptions()]}
 
 

@@ -46,13 +46,18 @@ the largest such ratio where it exceeds the key (the ``friction_*`` counters). W
 ``mujoco.path.wrench_bound`` (off by default) the wrist's torque about the ball's centre, which
 is friction's alone, bounds the sum too (:func:`~robot_safety.wrench_bound.summed_normal_bound`;
 exact beside an edge, where the projection's blend reads up to twice the force), and the
-tighter of the two is reported (the ``wrench_bound_*`` counters). The parts the tool
-does not touch are guarded: the feed rate slows the path so that its reference runs into none
-faster than ``v_a + k max(g - g_0, 0)`` (``mujoco.path.approach_speed``, ``guard_rate`` and
-``part_tolerance`` plus ``crease_ramp``, ``g`` the gap to it), and the controller's guard
-(:meth:`~robot_safety.plants.arm_controller.ArmController.track`) keeps the tool's own
-approach there against the PD's lag and friction; in a corner the path moves at ``v_a`` until
-the ball is out of it (``guarded_steps`` counts the steps a guard acted).
+tighter of the two is reported (the ``wrench_bound_*`` counters). The parts the tool does not
+touch are guarded (and no step within their reach is a sample for the learning filters,
+``AxisState.other_part``: the guards act on the tool there, and the axis may switch to that
+part, so the force and the axis's acceleration are not functions of the axis's state alone;
+learned, a plate's edge had taught the acceleration model an input gain 40 % low, which made
+later presses on the flat table cross the limit): the feed rate slows the path so that its
+reference runs into none faster than ``v_a + k max(g - g_0, 0)``
+(``mujoco.path.approach_speed``, ``guard_rate`` and ``part_tolerance`` plus ``crease_ramp``,
+``g`` the gap to it), and the controller's guard
+(:meth:`~robot_safety.plants.arm_controller.ArmController.track`) keeps the tool's own approach
+there against the PD's lag and friction; in a corner the path moves at ``v_a`` until the ball
+is out of it (``guarded_steps`` counts the steps a guard acted).
 
 The task (``mujoco.path``; :mod:`robot_safety.paths`): the tool starts ``mujoco.start_gap``
 above the believed surface at ``mujoco.path.start``, its axis along the inward normal (inverse
@@ -766,7 +771,9 @@ class MujocoPlant(ArmPlant):
         self._f_wrist = f_wrist
         f_meas = sensors.read_force(f_wrist)
         self._f_meas = f_meas
-        self._meas = AxisState(axis.x, -float(grad.dot(v_hat)), f_meas, projection)
+        # another part within the guards' reach: no sample of the axis's models there
+        self._meas = AxisState(axis.x, -float(grad.dot(v_hat)), f_meas, projection,
+                               bool(axis.clear))
         # the tangential error of the TRUE tool centre from the reference, in plain floats
         r0, r1, r2 = self._normal_ref[k]
         c0, c1, c2 = c_ref.tolist()

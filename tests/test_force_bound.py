@@ -418,6 +418,34 @@ def test_readings_that_only_bound_several_contacts_are_not_learned():
         assert (out["accel_points_added"] == 0) == (not law)
 
 
+def test_steps_near_another_part_are_not_learned_nor_windows_across_them():
+    """``other_part`` (another part within the guards' reach): the step is no sample; one such
+    step in every acceleration window leaves no window to learn, while the force samples of
+    the other steps are still taken. The flag passes the tare's correction of the reading."""
+    cfg = fb_cfg(force_bound={"points_per_episode": 20})
+    W = cfg.force_bound.accel_window
+    rng = np.random.default_rng(3)
+    S, F = samples(rng, 400)
+    S[:, 1] = 0.0
+    for every, accel in [(None, True), (W, False)]:
+        filt = make_filter("gpcbf", cfg, mass=1.0)
+        recs = [StepRecord.measured(AxisState(float(S[i, 0]), 0.0, float(F[i]),
+                                              other_part=every is not None and i % every == 0),
+                                    5.0) for i in range(len(F))]
+        assert all(r.law_sample == (every is None or i % every != 0) for i, r in enumerate(recs))
+        out = filt.end_episode(recs, 1e-3, rng)
+        assert out["gp_points_added"] == 20
+        assert (out["accel_points_added"] > 0) == accel
+    filt = make_filter("gpcbf", cfg, mass=1.0)
+    for _ in range(filt.tare_steps):  # free space: the tare, then a corrected reading
+        filt.filter(AxisState(-0.002, 0.0, 0.3), u_nom=0.0)
+    assert filt.bias == pytest.approx(0.3)
+    filt.filter(AxisState(0.001, 0.0, -3.0, other_part=True), u_nom=2.0)
+    filt.filter(AxisState(0.001, 0.0, -3.0), u_nom=2.0)
+    near = {a.name: a for a in filt.assumptions()}["the axis's models are the axis's alone"]
+    assert near.held is None and near.detail.startswith("1 steps")
+
+
 def test_readings_of_several_contacts_and_the_rate_cap_are_reported_as_assumptions():
     """The summary's assumptions: the force slope within the rate cap's kappa (not checked,
     with the steps it set the speed) always; one contact on the axis (failed, with the count

@@ -18,7 +18,7 @@ from robot_safety.errors import ConfigError, ScenarioError  # noqa: E402
 from robot_safety.paths import ArcPath, LinePath, SpeedProfile, lift_to_offset  # noqa: E402
 from robot_safety.plants import make_plant  # noqa: E402
 from robot_safety.plants.arm_sensors import WristForceTorqueCompensation  # noqa: E402
-from robot_safety.plants.mujoco import MujocoPlant, turn_tool_axis  # noqa: E402
+from robot_safety.plants.mujoco import MujocoPlant, turn_at_most, turn_tool_axis  # noqa: E402
 from robot_safety.sim import run_filter  # noqa: E402
 from robot_safety.workpiece import (  # noqa: E402
     Assembly,
@@ -393,6 +393,61 @@ def test_the_speed_profile_is_trapezoidal() -> None:
     assert np.all(np.diff(s) >= -1e-15)
     short = SpeedProfile(length=0.001, speed=0.05, accel=0.5)
     assert short.peak_speed == pytest.approx(math.sqrt(0.5 * 0.001))
+
+
+def test_a_turn_at_most_a_step_lies_on_the_great_circle() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        a, b = rng.standard_normal(3), rng.standard_normal(3)
+        a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+        step = float(rng.uniform(1e-4, 0.5))
+        c = np.array(turn_at_most(*a, *b, step))
+        angle_ab = math.acos(float(np.clip(a @ b, -1.0, 1.0)))
+        assert np.linalg.norm(c) == pytest.approx(1.0, abs=1e-12)
+        assert math.acos(float(np.clip(a @ c, -1.0, 1.0))) == pytest.approx(
+            min(step, angle_ab), abs=1e-7)
+        assert abs(np.linalg.det(np.column_stack([a, b, c]))) < 1e-12  # on the circle of a, b
+        assert float(np.cross(a, c) @ np.cross(a, b)) >= 0.0  # from a towards b
+    assert turn_at_most(0.0, 0.0, 1.0, 0.0, 0.6, 0.8, 1.0) == (0.0, 0.6, 0.8)  # within: b
+
+
+def test_the_tool_axis_turns_at_most_its_rate_at_a_plates_edge() -> None:
+    """Wiping into the plate's edge, the believed normal jumps by 45 degrees where the edge
+    becomes the nearest part; the tool axis the orientation task follows turns towards it at
+    no more than ``mujoco.path.axis_rate``."""
+    from robot_safety.sim import closed_loop
+
+    rate = 1.0
+    cfg = load_config("panda_mj_wipe", ["sim.duration=3.0", "mujoco.path.start_time=0.5",
+                                        "mujoco.path.start=[0.5, -0.03, 0.15]",
+                                        f"mujoco.path.axis_rate={rate}"])
+    loop = closed_loop(cfg, "none")
+    plant = loop.plant
+    axes, step = [], plant.step
+
+    def recorded(u: float) -> None:
+        step(u)
+        axes.append(np.array(plant._n_axis))
+
+    plant.step = recorded  # type: ignore[method-assign]
+    loop.run_episode(0, np.random.default_rng(0))
+    axes = np.array(axes)
+    turns = np.arccos(np.clip(np.einsum("ij,ij->i", axes[1:], axes[:-1]), -1.0, 1.0))
+    assert math.degrees(float(np.arccos(np.clip(axes[:, 2].min(), -1.0, 1.0)))) > 5.0
+    assert float(turns.max()) <= rate * cfg.sim.dt * (1.0 + 1e-6)
+
+
+def test_a_step_within_reach_of_another_part_is_no_sample_for_learning() -> None:
+    """The tool 5 mm above the table: far from the plate's edge it is a sample of the axis's
+    models; 4 mm before the edge the plate is within the guards' reach, the measurement says
+    so (``other_part``) and is no sample, while its reading still measures one contact."""
+    far = make_plant(load_config("panda_mj_wipe", NOISE_FREE))
+    assert not far.measured().other_part and far.measured().law_sample
+    near = make_plant(load_config("panda_mj_wipe", NOISE_FREE
+                                  + ["mujoco.path.start=[0.5, -0.004, 0.15]"]))
+    meas = near.measured()
+    assert meas.other_part and not meas.law_sample and meas.projection == 1.0
+    assert meas.x == pytest.approx(far.measured().x, abs=1e-4)  # the table's axis in both
 
 
 def test_the_centre_rolls_over_a_plate_edge_continuously() -> None:

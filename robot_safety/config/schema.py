@@ -496,6 +496,11 @@ class MujocoPathConfig:
     normal_smoothing: float = _f(0.05, doc="time constant of the low-pass on the believed normal "
                                  "at the tool that the tool axis follows [s] (0: none)", ge=0.0,
                                  le=10.0)
+    axis_rate: float = _f(1.0, doc="the fastest the tool axis turns towards that normal "
+                          "[rad/s] (0: no limit): the wrist realises a turn only as fast as its "
+                          "joints' unmodelled armature, damping and dry friction let it, and the "
+                          "rest of a faster one spills into the tool's position (a plate's "
+                          "edge)", ge=0.0, le=100.0)
     approach_speed: float = _f(0.001, doc="the fastest the path runs the tool into a part it "
                                "does not touch yet (a plate's edge, a wall) [m/s]: the force's "
                                "jump at that impact is about contact.true.b times it", gt=0.0,

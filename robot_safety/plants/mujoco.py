@@ -68,9 +68,14 @@ the reference of the tool's centre moves along the believed surface (a line, an 
 ``mujoco.path.speed``. The controller's 5 other task axes track it: the tangential position
 and velocity on the plane normal to the current believed normal, the orientation turning the
 tool axis onto the believed normal at the tool (low-passed, ``mujoco.path.normal_smoothing``:
-a jump at a concave corner becomes a turn). The normal's turn along the tool's measured motion,
-``c = ndot . v`` (``ndot`` the believed normal's backward difference over a period; ``v^2 /
-rho`` over a convex edge of radius ``rho``; left out when the normal jumps by more than
+a jump at a concave corner becomes a turn; and turning at most ``mujoco.path.axis_rate``: the
+true world's joints carry armature, damping and dry friction the controller does not model
+(``mujoco.armature``, ``joint_damping``, ``frictionloss``), so the wrist realises a fast turn
+late, and the orientation error spills into the tool's position; before the cap the axis
+swung 45 degrees towards a plate edge's normal within 0.15 s, the guards' braking went
+unrealised, and the ball hit the edge at 30 mm/s). The normal's turn along the tool's measured
+motion, ``c = ndot . v`` (``ndot`` the believed normal's backward difference over a period;
+``v^2 / rho`` over a convex edge of radius ``rho``; left out when the normal jumps by more than
 :data:`MAX_NORMAL_STEP`, a corner), is fed forward: the
 penetration ``x = r - d(c)`` has ``xddot = -n . a - ndot . v``, so the task asks ``n . a =
 -(y + c)`` for the outer loop's ``y``. The tangential path error ``|P_t (c_ref
@@ -177,6 +182,26 @@ WRENCH_SLACKS: tuple[float, ...] = (0.1, 0.6)
 
 #: The bytes of three floats, as those of a (3,) float array (``ndarray.tobytes``).
 _pack3 = struct.Struct("3d").pack
+
+
+def turn_at_most(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float,
+                 step: float) -> tuple[float, float, float]:
+    """The unit vector ``b`` turned back towards the unit vector ``a`` to at most ``step`` [rad].
+
+    On the great circle from ``a`` to ``b`` (spherical interpolation), in plain floats; ``b``
+    itself where it lies within ``step`` of ``a``.
+    """
+    cos = a0 * b0 + a1 * b1 + a2 * b2
+    if cos >= math.cos(step):
+        return b0, b1, b2
+    angle = math.acos(max(cos, -1.0))
+    sin = math.sin(angle)
+    if sin < 1e-12:  # opposite: no great circle defined; keep a
+        return a0, a1, a2
+    wa, wb = math.sin(angle - step) / sin, math.sin(step) / sin
+    c0, c1, c2 = wa * a0 + wb * b0, wa * a1 + wb * b1, wa * a2 + wb * b2
+    norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    return c0 / norm, c1 / norm, c2 / norm
 
 
 def turn_tool_axis(R_start: np.ndarray, tool_axis: np.ndarray) -> np.ndarray:
@@ -473,6 +498,8 @@ class MujocoPlant(ArmPlant):
         self._R_start = R0
         self._axis_gain = (1.0 - math.exp(-self.dt / pc.normal_smoothing)
                            if pc.normal_smoothing > 0.0 else 1.0)
+        # the largest turn of the tool axis in one period [rad] (0: no limit)
+        self._axis_step = pc.axis_rate * self.dt
         self.world.reset(q0, np.zeros(self._nv))
         x_start = self.world.true_state().x
         if x_start > MAX_START_PENETRATION:
@@ -714,6 +741,8 @@ class MujocoPlant(ArmPlant):
         m0, m1, m2 = a0 + w * (n0 - a0), a1 + w * (n1 - a1), a2 + w * (n2 - a2)
         norm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
         m0, m1, m2 = m0 / norm, m1 / norm, m2 / norm
+        if self._axis_step:  # ... and turning at most mujoco.path.axis_rate
+            m0, m1, m2 = turn_at_most(a0, a1, a2, m0, m1, m2, self._axis_step)
         key = _pack3(m0, m1, m2)
         if key != self._axis_key:  # it turned: a new orientation reference
             self._R_ref = turn_tool_axis(self._R_start, np.array([-m0, -m1, -m2]))

@@ -418,8 +418,8 @@ def test_readings_that_only_bound_several_contacts_are_not_learned():
         assert (out["accel_points_added"] == 0) == (not law)
 
 
-def test_steps_near_another_part_are_not_learned_nor_windows_across_them():
-    """``other_part`` (another part within the guards' reach): the step is no sample; one such
+def test_steps_near_anoff_model_are_not_learned_nor_windows_across_them():
+    """``off_model`` (another part within the guards' reach): the step is no sample; one such
     step in every acceleration window leaves no window to learn, while the force samples of
     the other steps are still taken. The flag passes the tare's correction of the reading."""
     cfg = fb_cfg(force_bound={"points_per_episode": 20})
@@ -430,7 +430,7 @@ def test_steps_near_another_part_are_not_learned_nor_windows_across_them():
     for every, accel in [(None, True), (W, False)]:
         filt = make_filter("gpcbf", cfg, mass=1.0)
         recs = [StepRecord.measured(AxisState(float(S[i, 0]), 0.0, float(F[i]),
-                                              other_part=every is not None and i % every == 0),
+                                              off_model=every is not None and i % every == 0),
                                     5.0) for i in range(len(F))]
         assert all(r.law_sample == (every is None or i % every != 0) for i, r in enumerate(recs))
         out = filt.end_episode(recs, 1e-3, rng)
@@ -440,7 +440,7 @@ def test_steps_near_another_part_are_not_learned_nor_windows_across_them():
     for _ in range(filt.tare_steps):  # free space: the tare, then a corrected reading
         filt.filter(AxisState(-0.002, 0.0, 0.3), u_nom=0.0)
     assert filt.bias == pytest.approx(0.3)
-    filt.filter(AxisState(0.001, 0.0, -3.0, other_part=True), u_nom=2.0)
+    filt.filter(AxisState(0.001, 0.0, -3.0, off_model=True), u_nom=2.0)
     filt.filter(AxisState(0.001, 0.0, -3.0), u_nom=2.0)
     near = {a.name: a for a in filt.assumptions()}["the axis's models are the axis's alone"]
     assert near.held is None and near.detail.startswith("1 steps")

@@ -437,16 +437,16 @@ def test_the_tool_axis_turns_at_most_its_rate_at_a_plates_edge() -> None:
     assert float(turns.max()) <= rate * cfg.sim.dt * (1.0 + 1e-6)
 
 
-def test_a_step_within_reach_of_another_part_is_no_sample_for_learning() -> None:
+def test_a_step_within_reach_of_anoff_model_is_no_sample_for_learning() -> None:
     """The tool 5 mm above the table: far from the plate's edge it is a sample of the axis's
     models; 4 mm before the edge the plate is within the guards' reach, the measurement says
-    so (``other_part``) and is no sample, while its reading still measures one contact."""
+    so (``off_model``) and is no sample, while its reading still measures one contact."""
     far = make_plant(load_config("panda_mj_wipe", NOISE_FREE))
-    assert not far.measured().other_part and far.measured().law_sample
+    assert not far.measured().off_model and far.measured().law_sample
     near = make_plant(load_config("panda_mj_wipe", NOISE_FREE
                                   + ["mujoco.path.start=[0.5, -0.004, 0.15]"]))
     meas = near.measured()
-    assert meas.other_part and not meas.law_sample and meas.projection == 1.0
+    assert meas.off_model and not meas.law_sample and meas.projection == 1.0
     assert meas.x == pytest.approx(far.measured().x, abs=1e-4)  # the table's axis in both
 
 
@@ -526,8 +526,9 @@ def test_the_bundled_wipe_completes_at_the_plates_corner(monkeypatch) -> None:
     TRUE force; the rate cap counts that motion as the reading's jitter and keeps its fixed
     point that far inside the limit, so the guard no longer falls back there. With the jitter
     not counted the same run does not complete (measured: 22 fallbacks in 8 episodes). The
-    Panda's ball stays at the plate's near edge (the guard's approach speed; docs/method.md
-    §15): this run covers the table and the corner, not the plate's top or its far edge."""
+    ball climbs the plate's near edge and wipes its top to the far edge (y = 0.1 m): with the
+    tool axis turning at most ``mujoco.path.axis_rate`` the guards' braking is realised; before
+    the cap it bounced at the near edge (docs/method.md §15)."""
     from robot_safety.filters import force_bound
     from robot_safety.metrics import summarize
 
@@ -537,6 +538,7 @@ def test_the_bundled_wipe_completes_at_the_plates_corner(monkeypatch) -> None:
     assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
     assert s.completed and not run.final.fallback_events
     assert run.final.counters["path_error_steps"] > 1000  # the path ran into the corner
+    assert float(np.max(run.final.trajectory.signals["p_tcp"][:, 1])) > 0.1  # over the plate
     monkeypatch.setattr(force_bound, "JITTER_SIGMAS", 0.0)
     assert not run_filter(cfg, "gpracbf").completed
 

@@ -428,7 +428,7 @@ class ForceBoundFilter(SafetyFilter):
         # steps (over every episode) the reading's rate cap set the speed, the reading was a
         # bound on several contacts (AxisState.projection < 1), and its smallest projection
         self.cap_steps, self.bound_readings, self.min_projection = 0, 0, 1.0
-        self.other_part_steps = 0  # steps with another part within the guards' reach
+        self.off_model_steps = 0  # steps with another part within the guards' reach
         # what the episode applied, for learning online; how much of it is learned
         self._episode: list[tuple[float, float, float, float, int]] = []
         self._learned_upto = 0
@@ -764,7 +764,7 @@ class ForceBoundFilter(SafetyFilter):
         if self.bias == 0.0:
             return meas
         return AxisState(meas.x, meas.xdot, meas.f - self.bias, meas.projection,
-                         meas.other_part)
+                         meas.off_model)
 
     def _check_noise(self) -> None:
         """The tare's readings against the declared noise (:data:`NOISE_TEST_FACTOR`).
@@ -1253,8 +1253,8 @@ class ForceBoundFilter(SafetyFilter):
         if meas.projection < 1.0:
             self.bound_readings += 1
             self.min_projection = min(self.min_projection, meas.projection)
-        if meas.other_part:
-            self.other_part_steps += 1
+        if meas.off_model:
+            self.off_model_steps += 1
         self._episode.append((meas.x, meas.xdot, meas.f, out.u,
                               sample_mode(out.mode, meas.law_sample)))
         recent = self._recent
@@ -1521,10 +1521,10 @@ class ForceBoundFilter(SafetyFilter):
                 f"summed force (smallest projection {self.min_projection:.3f})",
                 "not learned; judged by the guard alone and capped on the reading, its noise "
                 "and slope 1 / projection times the sensor's and the law's"))
-        if self.other_part_steps:
+        if self.off_model_steps:
             out.append(Assumption(
                 "the axis's models are the axis's alone", None,
-                f"{self.other_part_steps} steps over every episode had another part within "
+                f"{self.off_model_steps} steps over every episode had another part within "
                 f"the guards' reach (the guards act on the tool; the axis may switch parts)",
                 "not learned: neither a force nor an acceleration sample, nor a window "
                 "across them"))
@@ -1557,7 +1557,7 @@ class ForceBoundFilter(SafetyFilter):
                 "shift_m": self.shift, "damping_Ns_per_m": self.damping,
                 "trusted_depth_m": self.x_trust, "reach_depth_m": self.x_reach,
                 "rate_cap_steps": self.cap_steps,
-                "other_part_steps": self.other_part_steps, "learning_status": self.learning_status,
+                "off_model_steps": self.off_model_steps, "learning_status": self.learning_status,
                 "assumptions": [a.to_dict() for a in self.assumptions()]}
 
 

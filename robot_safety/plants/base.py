@@ -35,28 +35,28 @@ class AxisState:
             reading is the force along the axis divided by it, an upper bound on several
             contacts' summed force (a ball in a concave corner: its noise is ``1 /
             projection`` times the sensor's, and a learning filter does not learn from it).
-        other_part: another part of the workpiece lies within the controller's guards'
-            reach (a part the tool does not touch yet, or has just left). There the tool's
-            motion along the axis is not the axis's alone: the guards and the feed hold act
-            on it and the axis may switch to that part within a step, so neither the force
-            nor the axis's acceleration is a function of ``(x, xdot, u)`` there, and a
-            learning filter does not learn from the step.
+        off_model: the step is no sample of the axis's models: the force and the axis's
+            acceleration are not functions of ``(x, xdot, u)`` there. The MuJoCo plant sets
+            it where another part of the workpiece lies within the controller's guards'
+            reach (the guards and the feed hold act on the tool, and the axis may switch to
+            that part within a step). Filtered as any other step; a learning filter does not
+            learn from it.
     """
 
     x: float
     xdot: float
     f: float
     projection: float = 1.0
-    other_part: bool = False
+    off_model: bool = False
 
     @property
     def law_sample(self) -> bool:
         """The step is a sample of the axis's models.
 
-        The contact law read along one part's axis (``projection == 1``), no other part in
-        reach (``other_part`` False).
+        The contact law read along one part's axis (``projection == 1``), on the axis's
+        models (``off_model`` False).
         """
-        return self.projection == 1.0 and not self.other_part
+        return self.projection == 1.0 and not self.off_model
 
     def __post_init__(self) -> None:
         """Refuse what is not a real number (NaN and infinities are states a guard flags)."""

@@ -418,10 +418,11 @@ def test_readings_that_only_bound_several_contacts_are_not_learned():
         assert (out["accel_points_added"] == 0) == (not law)
 
 
-def test_steps_near_anoff_model_are_not_learned_nor_windows_across_them():
-    """``off_model`` (another part within the guards' reach): the step is no sample; one such
-    step in every acceleration window leaves no window to learn, while the force samples of
-    the other steps are still taken. The flag passes the tare's correction of the reading."""
+def test_steps_off_the_axis_models_are_not_learned_nor_windows_across_them():
+    """``off_model`` (on MuJoCo: another part within the guards' reach): the step is no
+    sample; one such step in every acceleration window leaves no window to learn, while the
+    force samples of the other steps are still taken. The flag passes the tare's correction of
+    the reading."""
     cfg = fb_cfg(force_bound={"points_per_episode": 20})
     W = cfg.force_bound.accel_window
     rng = np.random.default_rng(3)

@@ -437,7 +437,7 @@ def test_the_tool_axis_turns_at_most_its_rate_at_a_plates_edge() -> None:
     assert float(turns.max()) <= rate * cfg.sim.dt * (1.0 + 1e-6)
 
 
-def test_a_step_within_reach_of_anoff_model_is_no_sample_for_learning() -> None:
+def test_a_step_within_reach_of_another_part_is_no_sample_for_learning() -> None:
     """The tool 5 mm above the table: far from the plate's edge it is a sample of the axis's
     models; 4 mm before the edge the plate is within the guards' reach, the measurement says
     so (``off_model``) and is no sample, while its reading still measures one contact."""

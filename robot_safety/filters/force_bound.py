@@ -428,7 +428,7 @@ class ForceBoundFilter(SafetyFilter):
         # steps (over every episode) the reading's rate cap set the speed, the reading was a
         # bound on several contacts (AxisState.projection < 1), and its smallest projection
         self.cap_steps, self.bound_readings, self.min_projection = 0, 0, 1.0
-        self.off_model_steps = 0  # steps with another part within the guards' reach
+        self.off_model_steps = 0  # steps the plant marked off the axis's models
         # what the episode applied, for learning online; how much of it is learned
         self._episode: list[tuple[float, float, float, float, int]] = []
         self._learned_upto = 0
@@ -1524,8 +1524,9 @@ class ForceBoundFilter(SafetyFilter):
         if self.off_model_steps:
             out.append(Assumption(
                 "the axis's models are the axis's alone", None,
-                f"{self.off_model_steps} steps over every episode had another part within "
-                f"the guards' reach (the guards act on the tool; the axis may switch parts)",
+                f"{self.off_model_steps} steps over every episode were marked off the axis's "
+                f"models (AxisState.off_model; on MuJoCo: another part within the guards' "
+                f"reach, where the guards act on the tool and the axis may switch parts)",
                 "not learned: neither a force nor an acceleration sample, nor a window "
                 "across them"))
         out.append(Assumption(

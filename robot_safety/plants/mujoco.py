@@ -500,7 +500,6 @@ class MujocoPlant(ArmPlant):
                            if pc.normal_smoothing > 0.0 else 1.0)
         # the largest turn of the tool axis in one period [rad] (0: no limit)
         self._axis_step = pc.axis_rate * self.dt
-        self._axis_cos = math.cos(self._axis_step)
         self.world.reset(q0, np.zeros(self._nv))
         x_start = self.world.true_state().x
         if x_start > MAX_START_PENETRATION:
@@ -742,8 +741,7 @@ class MujocoPlant(ArmPlant):
         m0, m1, m2 = a0 + w * (n0 - a0), a1 + w * (n1 - a1), a2 + w * (n2 - a2)
         norm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
         m0, m1, m2 = m0 / norm, m1 / norm, m2 / norm
-        if self._axis_step and a0 * m0 + a1 * m1 + a2 * m2 < self._axis_cos:
-            # ... and turning at most mujoco.path.axis_rate
+        if self._axis_step:  # ... and turning at most mujoco.path.axis_rate
             m0, m1, m2 = turn_at_most(a0, a1, a2, m0, m1, m2, self._axis_step)
         key = _pack3(m0, m1, m2)
         if key != self._axis_key:  # it turned: a new orientation reference

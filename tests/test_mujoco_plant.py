@@ -306,6 +306,40 @@ def test_the_guard_adds_only_what_keeps_the_approach_admitted() -> None:
         assert not c._guard(a, n) and np.array_equal(a, [0.0, 0.1, -0.1])
 
 
+@pytest.mark.parametrize("hold", [True, False])
+def test_the_path_waits_while_a_guard_holds_the_tool_off_the_far_edge(hold) -> None:
+    """Rolling off the plate's far edge, a guard holds the ball above the table. With
+    ``mujoco.path.guard_hold`` the path's clock stands still on every step after one a guard
+    acted in (and runs otherwise): the reference stops where it was instead of running ahead of
+    the held tool, a lead the tangential PD throws the tool through when the guard lets go;
+    without it the clock runs on."""
+    from robot_safety.sim import closed_loop
+
+    cfg = load_config("panda_mj_wipe", NOISE_FREE + [
+        "sim.duration=2.4", "mujoco.path.start_time=1.0", "mujoco.path.start=[0.5,0.07,0.153]",
+        "profile.forces=[-1,-5,-5,-5,-5]", "profile.sine_amplitude=0",
+        f"mujoco.path.guard_hold={'true' if hold else 'false'}"])
+    loop = closed_loop(cfg, "none")
+    plant = loop.plant
+    rows, step = [], plant.step
+
+    def recorded(u: float) -> None:
+        guarded, k = plant.controller.guarded, plant._k_path + plant._s_path
+        step(u)
+        rows.append((guarded, plant._k_path + plant._s_path - k))
+
+    plant.step = recorded  # type: ignore[method-assign]
+    loop.run_episode(0, np.random.default_rng(0))
+    guarded = np.array([g for g, _ in rows])
+    advanced = np.array([a for _, a in rows])
+    assert guarded.sum() > 50  # the guard held the ball over many steps
+    assert advanced[~guarded].sum() > 1000  # elsewhere the path ran
+    if hold:
+        assert not advanced[guarded].any()
+    else:
+        assert advanced[guarded].sum() > 1.0  # in fractions of a step: the feed rate slows it
+
+
 def test_a_replay_of_a_mujoco_run_draws_its_workpieces(tmp_path, press_run) -> None:
     from robot_safety.output import trajectory_file, write_trajectory
     from robot_safety.replay import load_replay_trajectory, write_replay

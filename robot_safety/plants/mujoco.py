@@ -57,7 +57,11 @@ reference runs into none faster than ``v_a + k max(g - g_0, 0)``
 ``g`` the gap to it), and the controller's guard
 (:meth:`~robot_safety.plants.arm_controller.ArmController.track`) keeps the tool's own approach
 there against the PD's lag and friction; in a corner the path moves at ``v_a`` until the ball
-is out of it (``guarded_steps`` counts the steps a guard acted).
+is out of it (``guarded_steps`` counts the steps a guard acted). While a guard holds the tool,
+the path's clock waits (``mujoco.path.guard_hold``: on every step after one a guard acted in):
+off a plate's far edge the guard holds the ball just above the table, and a reference running
+on meanwhile built a lead the tangential PD threw the tool through when the corner formed and
+the guard let go (traced: forward at over 100 mm/s, into the table at 28-37 mm/s).
 
 The task (``mujoco.path``; :mod:`robot_safety.paths`): the tool starts ``mujoco.start_gap``
 above the believed surface at ``mujoco.path.start``, its axis along the inward normal (inverse
@@ -500,6 +504,7 @@ class MujocoPlant(ArmPlant):
                            if pc.normal_smoothing > 0.0 else 1.0)
         # the largest turn of the tool axis in one period [rad] (0: no limit)
         self._axis_step = pc.axis_rate * self.dt
+        self._guard_hold = pc.guard_hold
         self.world.reset(q0, np.zeros(self._nv))
         x_start = self.world.true_state().x
         if x_start > MAX_START_PENETRATION:
@@ -576,6 +581,8 @@ class MujocoPlant(ArmPlant):
         self._disturbed = True  # the guards' disturbance estimate may be nonzero
         self._g_last = tuple(self._normal_in_world.tolist())
         self._holding = False
+        self._paused = False  # the path's clock waited this step (the filter, or a guard)
+        self.controller.guarded = False  # no guard acted before the episode's first step
         self._tare_pending = True
         self._f_wrist = 0.0
         self._path_sq, self._path_steps, self._path_max = 0.0, 0, 0.0
@@ -597,10 +604,13 @@ class MujocoPlant(ArmPlant):
     def step(self, u: float) -> None:
         """Apply the commanded normal force ``u`` [N] (``> 0`` pushes into the surface).
 
-        The path's clock advances unless the filter holds (:meth:`hold_task`).
+        The path's clock advances unless the filter holds (:meth:`hold_task`) or, with
+        ``mujoco.path.guard_hold``, a guard held the tool back in the last step.
         """
         self._k += 1
-        if not self._holding:
+        paused = self._holding or (self._guard_hold and self.controller.guarded)
+        self._paused = paused
+        if not paused:
             if self._feed == 1.0:
                 self._k_path += 1
             else:  # slowed: the clock in fractions of a step
@@ -751,9 +761,9 @@ class MujocoPlant(ArmPlant):
         # held: the reference stays where it is, at rest (no velocity feed-forward)
         if frac or feed < 1.0:
             kp, kd = controller.kp_pose, controller.kd_pose
-            pd_ref = kp * c_ref + (0.0 if self._holding else kd * feed) * ref.velocity[k]
+            pd_ref = kp * c_ref + (0.0 if self._paused else kd * feed) * ref.velocity[k]
         else:
-            pd_ref = self._kp_ref[k] if self._holding else self._pd_ref[k]
+            pd_ref = self._kp_ref[k] if self._paused else self._pd_ref[k]
         controller.track(n, pd_ref, self._R_ref, curvature, gain, axis.projection, axis.clear)
         R_hat = controller.R_in_world
         reading = world.ft_force()

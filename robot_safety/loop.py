@@ -239,7 +239,8 @@ class ClosedLoop:
         if progress is not None and learns and lc is not None:
             progress(f"{filt.name}: learning over {lc.min_episodes}-{max_ep} episodes of up to "
                      f"{self.n_steps * self.dt:g} s")
-        stop = "episode cap"  # why learning ended: converged, data cap, episode cap, diverged
+        # why learning ended: converged, no contact, data cap, episode cap, diverged
+        stop = "episode cap"
         for i in range(max_ep):
             final = learns and filt.learning_exhausted()  # no data can be added: last episode
             ep, records = self.run_episode(i, np.random.default_rng([seed, i]), progress)
@@ -251,7 +252,7 @@ class ClosedLoop:
                 break
             if (ep.complete and i + 1 >= lc.min_episodes
                     and filt.learning_converged(records)):
-                stop = "converged"
+                stop = filt.convergence  # "converged", or "no contact"
                 break
             if i == max_ep - 1:
                 break

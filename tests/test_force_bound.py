@@ -531,6 +531,24 @@ def test_full_gp_ends_learning_after_one_more_episode(barrier, key):
     assert "cap" in str(run.filter_stats["learning_status"])
 
 
+def test_an_episode_that_never_touched_ends_learning_as_no_contact_not_converged():
+    """A complete episode without one contact state moves the bound nowhere it was asked:
+    learning ends (more of the same adds nothing), and the run says "no contact", not
+    "converged"."""
+    from robot_safety.metrics import summarize
+    from robot_safety.report import safety_status
+    from robot_safety.sim import run_filter
+
+    cfg = build_config({"scenario": "t", "plant": "point_mass", "sim": {"duration": 1.0},
+                        "filter": {"barrier": "force_bound"}, "point_mass": {"x0": -0.01},
+                        "profile": {"forces": [0.0, 0.0, 0.0, 0.0, 0.0], "sine_amplitude": 0.0},
+                        "learning": {"min_episodes": 1, "max_episodes": 6}})
+    run = run_filter(cfg, "gpcbf")
+    assert len(run.episodes) == 2 and all(ep.complete for ep in run.episodes)
+    assert run.filter_stats["learning_status"] == "no contact"
+    assert safety_status(summarize(run, cfg.f_limit).__dict__) == "no-contact"
+
+
 def test_alpha1_is_the_damping_condition_where_damping_can_reach_the_limit(rng):
     """alpha_1 = min |h_0'| / b over the penetrations where b v_max(x') > h_0 (capped).
 

@@ -119,6 +119,8 @@ class SafetyFilter:
         has_gp: whether the filter has a GP (its trajectory records ``gp_mu``/``gp_sigma``).
         learns: whether the filter runs episodic learning.
         adaptive: whether ``theta_hat`` is adapted (otherwise it is the fixed model).
+        convergence: why :meth:`learning_converged` last said done ("converged", or "no
+            contact": an episode that never touched the part shows no convergence).
     """
 
     name = "none"
@@ -128,6 +130,7 @@ class SafetyFilter:
     adaptive = False
     barrier_name = "model"
     safeguard: Safeguard | None = None
+    convergence = "converged"
 
     def __init__(self, barrier: ContactForceBarrier | None, theta0: np.ndarray) -> None:
         self.barrier = barrier

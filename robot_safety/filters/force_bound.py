@@ -1115,7 +1115,10 @@ class ForceBoundFilter(SafetyFilter):
 
         Done when the data added before that episode moved the bound, over the episode's own
         contact states, by less than ``converge_tol`` on average — or when no data can be added.
+        An episode without a contact state ends learning too (more episodes of the same add
+        nothing), and :attr:`convergence` says "no contact": it shows no convergence.
         """
+        self.convergence = "converged"
         if self.learning_status != "learning":
             return True
         if self._previous is None:
@@ -1123,6 +1126,7 @@ class ForceBoundFilter(SafetyFilter):
         x = np.array([r.s_meas[0] for r in records])
         x = x[x + self.shift > 0.0][:: self.cfg.candidate_stride]
         if len(x) == 0:
+            self.convergence = "no contact"
             return True
         moved = (self.bound.static_value_at(x + self.shift)
                  - self._previous.static_value_at(x + self._previous_shift))

@@ -307,37 +307,24 @@ def test_the_guard_adds_only_what_keeps_the_approach_admitted() -> None:
 
 
 @pytest.mark.parametrize("hold", [True, False])
-def test_the_path_waits_while_a_guard_holds_the_tool_off_the_far_edge(hold) -> None:
-    """Rolling off the plate's far edge, a guard holds the ball above the table. With
-    ``mujoco.path.guard_hold`` the path's clock stands still on every step after one a guard
-    acted in (and runs otherwise): the reference stops where it was instead of running ahead of
-    the held tool, a lead the tangential PD throws the tool through when the guard lets go;
-    without it the clock runs on."""
-    from robot_safety.sim import closed_loop
-
-    cfg = load_config("panda_mj_wipe", NOISE_FREE + [
-        "sim.duration=2.4", "mujoco.path.start_time=1.0", "mujoco.path.start=[0.5,0.07,0.153]",
-        "profile.forces=[-1,-5,-5,-5,-5]", "profile.sine_amplitude=0",
-        f"mujoco.path.guard_hold={'true' if hold else 'false'}"])
-    loop = closed_loop(cfg, "none")
-    plant = loop.plant
-    rows, step = [], plant.step
-
-    def recorded(u: float) -> None:
-        guarded, k = plant.controller.guarded, plant._k_path + plant._s_path
-        step(u)
-        rows.append((guarded, plant._k_path + plant._s_path - k))
-
-    plant.step = recorded  # type: ignore[method-assign]
-    loop.run_episode(0, np.random.default_rng(0))
-    guarded = np.array([g for g, _ in rows])
-    advanced = np.array([a for _, a in rows])
-    assert guarded.sum() > 50  # the guard held the ball over many steps
-    assert advanced[~guarded].sum() > 1000  # elsewhere the path ran
-    if hold:
-        assert not advanced[guarded].any()
-    else:
-        assert advanced[guarded].sum() > 1.0  # in fractions of a step: the feed rate slows it
+def test_the_path_waits_while_a_guard_holds_the_tool_back_from_a_part_it_does_not_run_into(
+        hold) -> None:
+    """Off a plate's far edge a guard holds the ball above the table while the reference,
+    running along the table, does not run into it (the feed rate does not slow it). With
+    ``mujoco.path.guard_hold`` the path's clock stands still on a step after one a guard acted
+    in at the full feed rate: the reference stops instead of running ahead of the held tool,
+    a lead the tangential PD throws the tool through when the guard lets go. Where the feed
+    rate slows the reference for a part it runs into (a plate's near edge), the clock runs at
+    that rate, held or not; without a guard it runs at the feed rate."""
+    plant = make_plant(load_config("panda_mj_wipe", NOISE_FREE + [
+        f"mujoco.path.guard_hold={'true' if hold else 'false'}"]))
+    k0 = int(np.argmax(plant.reference.moving)) + 100  # the path under way
+    for guarded, feed, expected in [(True, 1.0, 0.0 if hold else 1.0), (True, 0.25, 0.25),
+                                    (False, 1.0, 1.0), (False, 0.25, 0.25)]:
+        plant._k_path, plant._s_path = k0, 0.0
+        plant.controller.guarded, plant._feed = guarded, feed
+        plant.step(0.0)
+        assert plant._k_path + plant._s_path - k0 == pytest.approx(expected, abs=1e-12)
 
 
 def test_a_replay_of_a_mujoco_run_draws_its_workpieces(tmp_path, press_run) -> None:

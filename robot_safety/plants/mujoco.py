@@ -57,11 +57,15 @@ reference runs into none faster than ``v_a + k max(g - g_0, 0)``
 ``g`` the gap to it), and the controller's guard
 (:meth:`~robot_safety.plants.arm_controller.ArmController.track`) keeps the tool's own approach
 there against the PD's lag and friction; in a corner the path moves at ``v_a`` until the ball
-is out of it (``guarded_steps`` counts the steps a guard acted). While a guard holds the tool,
-the path's clock waits (``mujoco.path.guard_hold``: on every step after one a guard acted in):
-off a plate's far edge the guard holds the ball just above the table, and a reference running
-on meanwhile built a lead the tangential PD threw the tool through when the corner formed and
-the guard let go (traced: forward at over 100 mm/s, into the table at 28-37 mm/s).
+is out of it (``guarded_steps`` counts the steps a guard acted). While a guard holds the tool
+back from a part the reference does not run into (the feed rate did not slow it), the path's
+clock waits (``mujoco.path.guard_hold``: on every step after one a guard acted in): off a
+plate's far edge the guard holds the ball just above the table while the reference runs along
+the table, and a reference running on meanwhile built a lead the tangential PD threw the tool
+through when the corner formed and the guard let go (traced: forward at over 100 mm/s, into
+the table at 28-37 mm/s). Where the feed rate slows the reference (a part it runs into: a
+plate's near edge), the reference's lead is what carries the ball up the edge once it touches,
+and the clock runs at that rate (waiting there too, the ball stalled in the corner).
 
 The task (``mujoco.path``; :mod:`robot_safety.paths`): the tool starts ``mujoco.start_gap``
 above the believed surface at ``mujoco.path.start``, its axis along the inward normal (inverse
@@ -605,10 +609,14 @@ class MujocoPlant(ArmPlant):
         """Apply the commanded normal force ``u`` [N] (``> 0`` pushes into the surface).
 
         The path's clock advances unless the filter holds (:meth:`hold_task`) or, with
-        ``mujoco.path.guard_hold``, a guard held the tool back in the last step.
+        ``mujoco.path.guard_hold``, a guard held the tool back in the last step at the full
+        feed rate.
         """
         self._k += 1
-        paused = self._holding or (self._guard_hold and self.controller.guarded)
+        # a guard held the tool back from a part the reference does not run into (the feed
+        # rate did not slow it): the reference waits; where it does, the feed rate governs
+        paused = self._holding or (self._guard_hold and self.controller.guarded
+                                   and self._feed == 1.0)
         self._paused = paused
         if not paused:
             if self._feed == 1.0:

@@ -323,8 +323,10 @@ def test_the_path_waits_while_a_guard_holds_the_tool_back_from_a_part_it_does_no
                                     (False, 1.0, 1.0), (False, 0.25, 0.25)]:
         plant._k_path, plant._s_path = k0, 0.0
         plant.controller.guarded, plant._feed = guarded, feed
+        waited = plant.counters()["guard_hold_steps"]
         plant.step(0.0)
         assert plant._k_path + plant._s_path - k0 == pytest.approx(expected, abs=1e-12)
+        assert plant.counters()["guard_hold_steps"] - waited == (expected == 0.0)
 
 
 def test_a_replay_of_a_mujoco_run_draws_its_workpieces(tmp_path, press_run) -> None:

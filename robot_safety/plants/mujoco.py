@@ -63,9 +63,10 @@ clock waits (``mujoco.path.guard_hold``: on every step after one a guard acted i
 plate's far edge the guard holds the ball just above the table while the reference runs along
 the table, and a reference running on meanwhile built a lead the tangential PD threw the tool
 through when the corner formed and the guard let go (traced: forward at over 100 mm/s, into
-the table at 28-37 mm/s). Where the feed rate slows the reference (a part it runs into: a
-plate's near edge), the reference's lead is what carries the ball up the edge once it touches,
-and the clock runs at that rate (waiting there too, the ball stalled in the corner).
+the table at 28-37 mm/s; ``guard_hold_steps`` counts the steps it waited). Where the feed rate
+slows the reference (a part it runs into: a plate's near edge), the reference's lead is what
+carries the ball up the edge once it touches, and the clock runs at that rate (waiting there
+too, the ball stalled in the corner).
 
 The task (``mujoco.path``; :mod:`robot_safety.paths`): the tool starts ``mujoco.start_gap``
 above the believed surface at ``mujoco.path.start``, its axis along the inward normal (inverse
@@ -582,6 +583,7 @@ class MujocoPlant(ArmPlant):
         self._s_path = 0.0  # ... its fraction of a step: slowed by the guards' feed rate
         self._feed = 1.0  # the feed rate of the last step [-]
         self._guarded_steps = 0  # steps a guard held the tool back
+        self._guard_hold_steps = 0  # steps the path waited for a guard (not the filter)
         self._disturbed = True  # the guards' disturbance estimate may be nonzero
         self._g_last = tuple(self._normal_in_world.tolist())
         self._holding = False
@@ -618,6 +620,8 @@ class MujocoPlant(ArmPlant):
         paused = self._holding or (self._guard_hold and self.controller.guarded
                                    and self._feed == 1.0)
         self._paused = paused
+        if paused and not self._holding:
+            self._guard_hold_steps += 1
         if not paused:
             if self._feed == 1.0:
                 self._k_path += 1
@@ -674,6 +678,7 @@ class MujocoPlant(ArmPlant):
                 "path_error_max_um": int(round(1e6 * self._path_max)),
                 "path_error_steps": int(self._path_steps),
                 "guarded_steps": int(self._guarded_steps),
+                "guard_hold_steps": int(self._guard_hold_steps),
                 "friction_checked_steps": int(self._friction_steps),
                 "friction_ratio_max_permille": int(round(1e3 * self._friction_max)),
                 "friction_beyond_bound_steps": int(self._friction_beyond),

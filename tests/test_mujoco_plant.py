@@ -307,26 +307,29 @@ def test_the_guard_adds_only_what_keeps_the_approach_admitted() -> None:
 
 
 @pytest.mark.parametrize("hold", [True, False])
-def test_the_path_waits_while_a_guard_holds_the_tool_back_from_a_part_it_does_not_run_into(
-        hold) -> None:
-    """Off a plate's far edge a guard holds the ball above the table while the reference,
-    running along the table, does not run into it (the feed rate does not slow it). With
-    ``mujoco.path.guard_hold`` the path's clock stands still on a step after one a guard acted
-    in at the full feed rate: the reference stops instead of running ahead of the held tool,
-    a lead the tangential PD throws the tool through when the guard lets go. Where the feed
-    rate slows the reference for a part it runs into (a plate's near edge), the clock runs at
-    that rate, held or not; without a guard it runs at the feed rate."""
-    plant = make_plant(load_config("panda_mj_wipe", NOISE_FREE + [
-        f"mujoco.path.guard_hold={'true' if hold else 'false'}"]))
-    k0 = int(np.argmax(plant.reference.moving)) + 100  # the path under way
-    for guarded, feed, expected in [(True, 1.0, 0.0 if hold else 1.0), (True, 0.25, 0.25),
-                                    (False, 1.0, 1.0), (False, 0.25, 0.25)]:
+def test_while_a_guard_holds_the_tool_the_path_moves_at_the_approach_speed(hold) -> None:
+    """Off a plate's far edge a guard holds the ball above the table while the reference runs
+    along the table, where the feed rate does not slow it. With ``mujoco.path.guard_hold`` a
+    step whose guard acted slows the path to ``v_a`` (``approach_speed``) at most, and the
+    clock then advances by ``v_a / speed`` of a step: the reference does not run ahead of the
+    held tool, a lead the tangential PD throws the tool through when the guard lets go.
+    Without a guard's action, or without the key, the path runs at its feed rate (here 1)."""
+    cfg = load_config("panda_mj_wipe", NOISE_FREE + [
+        f"mujoco.path.guard_hold={'true' if hold else 'false'}"])
+    plant = make_plant(cfg)
+    k0 = int(np.argmax(plant.reference.moving)) + 300  # at the path's full speed
+    slow = cfg.mujoco.path.approach_speed / plant._speed_ref[k0]
+    for guarded in (True, False):
         plant._k_path, plant._s_path = k0, 0.0
-        plant.controller.guarded, plant._feed = guarded, feed
-        waited = plant.counters()["guard_hold_steps"]
+        plant.controller.guarded = guarded
+        counted = plant.counters()["guard_hold_steps"]
+        plant._sense()  # this step's reference, after a torque whose guard acted or not
+        expected = slow if (guarded and hold) else 1.0
+        assert plant._feed == pytest.approx(expected, rel=1e-12)
+        assert plant.counters()["guard_hold_steps"] - counted == int(guarded and hold)
+        plant.controller.guarded = False  # the clock's advance by the feed rate
         plant.step(0.0)
         assert plant._k_path + plant._s_path - k0 == pytest.approx(expected, abs=1e-12)
-        assert plant.counters()["guard_hold_steps"] - waited == (expected == 0.0)
 
 
 def test_a_replay_of_a_mujoco_run_draws_its_workpieces(tmp_path, press_run) -> None:

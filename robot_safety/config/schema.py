@@ -501,12 +501,11 @@ class MujocoPathConfig:
                           "joints' unmodelled armature, damping and dry friction let it, and the "
                           "rest of a faster one spills into the tool's position (a plate's "
                           "edge)", ge=0.0, le=100.0)
-    guard_hold: bool = _f(True, doc="the path's clock waits on every step after one where a "
-                          "guard held the tool back from a part the reference does not run into "
-                          "(the feed rate did not slow it; the reference at rest): a reference "
-                          "that runs on while the tool is held builds a lead the tangential PD "
-                          "throws the tool through when the guard lets go (off a plate's far "
-                          "edge, at over 100 mm/s)")
+    guard_hold: bool = _f(True, doc="while a guard holds the tool back from a part it does "
+                          "not touch, the path moves at approach_speed at most: a reference that "
+                          "runs on at the path's speed builds a lead the tangential PD throws "
+                          "the tool through when the guard lets go (off a plate's far edge, at "
+                          "over 100 mm/s)")
     approach_speed: float = _f(0.001, doc="the fastest the path runs the tool into a part it "
                                "does not touch yet (a plate's edge, a wall) [m/s]: the force's "
                                "jump at that impact is about contact.true.b times it", gt=0.0,

@@ -58,15 +58,13 @@ reference runs into none faster than ``v_a + k max(g - g_0, 0)``
 (:meth:`~robot_safety.plants.arm_controller.ArmController.track`) keeps the tool's own approach
 there against the PD's lag and friction; in a corner the path moves at ``v_a`` until the ball
 is out of it (``guarded_steps`` counts the steps a guard acted). While a guard holds the tool
-back from a part the reference does not run into (the feed rate did not slow it), the path's
-clock waits (``mujoco.path.guard_hold``: on every step after one a guard acted in): off a
-plate's far edge the guard holds the ball just above the table while the reference runs along
-the table, and a reference running on meanwhile built a lead the tangential PD threw the tool
-through when the corner formed and the guard let go (traced: forward at over 100 mm/s, into
-the table at 28-37 mm/s; ``guard_hold_steps`` counts the steps it waited). Where the feed rate
-slows the reference (a part it runs into: a plate's near edge), the reference's lead is what
-carries the ball up the edge once it touches, and the clock runs at that rate (waiting there
-too, the ball stalled in the corner).
+back, the path moves at ``v_a`` at most too (``mujoco.path.guard_hold``; ``guard_hold_steps``
+counts the steps it slowed the path): off a plate's far edge the guard holds the ball just
+above the table while the reference runs along the table, and a reference running on at the
+path's speed built a lead the tangential PD threw the tool through when the corner formed and
+the guard let go (traced: forward at over 100 mm/s, into the table at 28-37 mm/s). It still
+moves, at ``v_a``: the reference's lead is what carries the ball up a near edge against
+friction once it touches (with the path stopped instead, the ball stalled in that corner).
 
 The task (``mujoco.path``; :mod:`robot_safety.paths`): the tool starts ``mujoco.start_gap``
 above the believed surface at ``mujoco.path.start``, its axis along the inward normal (inverse
@@ -583,11 +581,10 @@ class MujocoPlant(ArmPlant):
         self._s_path = 0.0  # ... its fraction of a step: slowed by the guards' feed rate
         self._feed = 1.0  # the feed rate of the last step [-]
         self._guarded_steps = 0  # steps a guard held the tool back
-        self._guard_hold_steps = 0  # steps the path waited for a guard (not the filter)
+        self._guard_hold_steps = 0  # steps a guard's hold slowed the path to v_a
         self._disturbed = True  # the guards' disturbance estimate may be nonzero
         self._g_last = tuple(self._normal_in_world.tolist())
         self._holding = False
-        self._paused = False  # the path's clock waited this step (the filter, or a guard)
         self.controller.guarded = False  # no guard acted before the episode's first step
         self._tare_pending = True
         self._f_wrist = 0.0
@@ -610,19 +607,11 @@ class MujocoPlant(ArmPlant):
     def step(self, u: float) -> None:
         """Apply the commanded normal force ``u`` [N] (``> 0`` pushes into the surface).
 
-        The path's clock advances unless the filter holds (:meth:`hold_task`) or, with
-        ``mujoco.path.guard_hold``, a guard held the tool back in the last step at the full
-        feed rate.
+        The path's clock advances at the feed rate unless the filter holds
+        (:meth:`hold_task`).
         """
         self._k += 1
-        # a guard held the tool back from a part the reference does not run into (the feed
-        # rate did not slow it): the reference waits; where it does, the feed rate governs
-        paused = self._holding or (self._guard_hold and self.controller.guarded
-                                   and self._feed == 1.0)
-        self._paused = paused
-        if paused and not self._holding:
-            self._guard_hold_steps += 1
-        if not paused:
+        if not self._holding:
             if self._feed == 1.0:
                 self._k_path += 1
             else:  # slowed: the clock in fractions of a step
@@ -744,6 +733,12 @@ class MujocoPlant(ArmPlant):
                     feed = min(feed, controller.admitted_speed(gap) / approach)
         if gain != 1.0 and self._speed_ref[k] > 0.0:  # in a corner: out of it at v_a
             feed = min(feed, controller.approach_speed / self._speed_ref[k])
+        # a guard held the tool back this step: the reference moves at v_a at most
+        if self._guard_hold and controller.guarded and self._speed_ref[k] > 0.0:
+            slow = controller.approach_speed / self._speed_ref[k]
+            if slow < feed:
+                feed = slow
+                self._guard_hold_steps += 1
         self._feed = feed
         # the axis's turn along the tool's motion: c = gdot . v with g = G n the gradient of
         # the penetration, by a backward difference (module docstring); in plain floats
@@ -774,9 +769,9 @@ class MujocoPlant(ArmPlant):
         # held: the reference stays where it is, at rest (no velocity feed-forward)
         if frac or feed < 1.0:
             kp, kd = controller.kp_pose, controller.kd_pose
-            pd_ref = kp * c_ref + (0.0 if self._paused else kd * feed) * ref.velocity[k]
+            pd_ref = kp * c_ref + (0.0 if self._holding else kd * feed) * ref.velocity[k]
         else:
-            pd_ref = self._kp_ref[k] if self._paused else self._pd_ref[k]
+            pd_ref = self._kp_ref[k] if self._holding else self._pd_ref[k]
         controller.track(n, pd_ref, self._R_ref, curvature, gain, axis.projection, axis.clear)
         R_hat = controller.R_in_world
         reading = world.ft_force()

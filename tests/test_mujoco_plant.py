@@ -551,10 +551,12 @@ def test_the_bundled_wipe_completes_at_the_plates_corner(monkeypatch) -> None:
     twice the summed force and friction's stick-slip moves it by up to a newton at a constant
     TRUE force; the rate cap counts that motion as the reading's jitter and keeps its fixed
     point that far inside the limit, so the guard no longer falls back there. With the jitter
-    not counted the same run does not complete (measured: 22 fallbacks in 8 episodes). The
-    ball climbs the plate's near edge and wipes its top to the far edge (y = 0.1 m): with the
-    tool axis turning at most ``mujoco.path.axis_rate`` the guards' braking is realised; before
-    the cap it bounced at the near edge (docs/method.md §15)."""
+    not counted the same run does not complete. The ball climbs the plate's near edge and wipes
+    its top (y past 0.09 m; the plate spans 0 to 0.1 m): with the tool axis turning at most
+    ``mujoco.path.axis_rate`` the guards' braking is realised; before the cap it bounced at the
+    near edge. With the path slowed to the approach speed while a guard holds the tool
+    (``mujoco.path.guard_hold``) the 10 s horizon ends before the far edge at this friction
+    (docs/method.md §15)."""
     from robot_safety.filters import force_bound
     from robot_safety.metrics import summarize
 
@@ -564,16 +566,18 @@ def test_the_bundled_wipe_completes_at_the_plates_corner(monkeypatch) -> None:
     assert s.violations_all_episodes == 0 and s.max_violation_all_episodes_N == 0.0
     assert s.completed and not run.final.fallback_events
     assert run.final.counters["path_error_steps"] > 1000  # the path ran into the corner
-    assert float(np.max(run.final.trajectory.signals["p_tcp"][:, 1])) > 0.1  # over the plate
+    assert float(np.max(run.final.trajectory.signals["p_tcp"][:, 1])) > 0.09  # on the plate
     monkeypatch.setattr(force_bound, "JITTER_SIGMAS", 0.0)
     assert not run_filter(cfg, "gpracbf").completed
 
 
 @pytest.mark.slow
-def test_the_bundled_wipe_with_the_wrenchs_bound_completes_at_a_smaller_margin() -> None:
+def test_the_bundled_wipe_with_the_wrenchs_bound_completes() -> None:
     """``panda_mj_wipe`` with ``mujoco.path.wrench_bound``: safe over every step of every
-    episode, complete, and nearer the limit than with the projection's blend alone (measured
-    1.13 N against 2.00 N of constrained mean margin)."""
+    episode and complete, within 1.5 N of the limit (measured 1.14 N of constrained mean
+    margin; the projection's blend alone 0.95 N: with the path slowed while a guard holds the
+    tool the wrench no longer brings this wipe nearer the limit, as it did before, 1.13 against
+    2.00 N)."""
     from robot_safety.metrics import summarize
 
     cfg = load_config("panda_mj_wipe", ["replay.enabled=false", "mujoco.path.wrench_bound=true"])

@@ -731,14 +731,15 @@ class MujocoPlant(ArmPlant):
                 approach = -float(m.dot(v_ref))
                 if approach > 0.0:
                     feed = min(feed, controller.admitted_speed(gap) / approach)
-        if gain != 1.0 and self._speed_ref[k] > 0.0:  # in a corner: out of it at v_a
-            feed = min(feed, controller.approach_speed / self._speed_ref[k])
-        # a guard held the tool back this step: the reference moves at v_a at most
-        if self._guard_hold and controller.guarded and self._speed_ref[k] > 0.0:
+        # in a corner (out of it at v_a), or a guard held the tool back this step: the
+        # reference moves at v_a at most
+        held = self._guard_hold and controller.guarded
+        if (gain != 1.0 or held) and self._speed_ref[k] > 0.0:
             slow = controller.approach_speed / self._speed_ref[k]
             if slow < feed:
                 feed = slow
-                self._guard_hold_steps += 1
+                if gain == 1.0:  # the guard's hold alone slowed it
+                    self._guard_hold_steps += 1
         self._feed = feed
         # the axis's turn along the tool's motion: c = gdot . v with g = G n the gradient of
         # the penetration, by a backward difference (module docstring); in plain floats

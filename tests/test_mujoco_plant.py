@@ -329,7 +329,8 @@ def test_while_a_guard_holds_the_tool_the_path_moves_at_the_approach_speed(hold)
         assert plant.counters()["guard_hold_steps"] - counted == int(guarded and hold)
         plant.controller.guarded = False  # the clock's advance by the feed rate
         plant.step(0.0)
-        assert plant._k_path + plant._s_path - k0 == pytest.approx(expected, abs=1e-12)
+        # whole steps (an exact integer) plus the step's fraction: no rounding of k0 + fraction
+        assert (plant._k_path - k0) + plant._s_path == pytest.approx(expected, abs=1e-12)
 
 
 def test_a_replay_of_a_mujoco_run_draws_its_workpieces(tmp_path, press_run) -> None:
